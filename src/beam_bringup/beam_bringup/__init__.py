@@ -1,0 +1,1 @@
+"""Scenarios, the scenario runner, the null controller and the bag recorder."""

@@ -1,0 +1,33 @@
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'beam_bringup'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages',
+            ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        (os.path.join('share', package_name, 'scenarios'),
+            sorted(glob(os.path.join('scenarios', '*.yaml')))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Beam Lab',
+    maintainer_email='beam-lab@example.com',
+    description='Scenarios, runner, null controller and bag recorder for the beam experiments.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'run = beam_bringup.run:main',
+            'null_controller = beam_bringup.null_controller_node:main',
+            'record = beam_bringup.recorder:main',
+        ],
+    },
+)

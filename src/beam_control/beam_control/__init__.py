@@ -1,0 +1,1 @@
+"""Vibration controllers for the piezo-actuated cantilever beam."""

@@ -1,0 +1,1 @@
+"""Bridge between the real beam data acquisition hardware and the ROS graph."""

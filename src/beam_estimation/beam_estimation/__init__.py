@@ -1,0 +1,1 @@
+"""State and modal estimators for the cantilever beam."""

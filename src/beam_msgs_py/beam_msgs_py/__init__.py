@@ -1,0 +1,1 @@
+"""Topic names, QoS profiles and message conversions shared by the beam packages."""

@@ -1,0 +1,1 @@
+"""Simulated piezo-actuated cantilever beam: physical models and the plant node."""

@@ -1,0 +1,1 @@
+"""Helpers shared by the workspace tests (importable as ``helpers``)."""
