@@ -1,0 +1,413 @@
+"""Topic contracts of the beam graph: name, type, channels with SI units, QoS, conversions.
+
+Every topic uses a common_interfaces type, so rosbags, Foxglove and PlotJuggler read a
+recording without a custom message package. Sampled signals are ``sensor_msgs/JointState``:
+``header.stamp`` is the sample time t_k (sim time in simulation), ``name`` lists the
+channels with their unit in the name (``tip_displacement_m``), and the values sit in
+``position``. Modal-parameter topics use ``position`` for omega [rad/s], ``velocity`` for
+zeta [-] and ``effort`` for b_bar [m/(s^2 V)], one entry per mode.
+
+A reply (a command, an estimate) carries the stamp of the measurement it answers, so that a
+recording aligns sample-exactly and the plant's lockstep can match command to sample.
+
+Run ``python -m beam_msgs_py.contracts`` to print the README topic table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import sys
+from typing import Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+from numpy.typing import NDArray
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+NANOSECONDS_PER_SECOND = 1_000_000_000
+
+#: Sampled streams: reliable and deep, because lockstep and recording must not drop samples
+#: (a depth of 10 drops under bursts, see perf-notes.md).
+SAMPLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=200,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: Values that change rarely (true modal parameters): the last one reaches late joiners.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: /clock: reliable publisher, compatible with rclpy's best-effort clock subscription.
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: Diagnostics: a few at a time, reliable.
+DIAGNOSTICS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=20,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+class NonFiniteSampleError(ValueError):
+    """A decoded message holds NaN or Inf where a finite value is required."""
+
+
+class ContractViolation(ValueError):
+    """A message does not have the channels its topic contract demands."""
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One named value of a topic.
+
+    Attributes
+    ----------
+    name : str
+        The entry in ``JointState.name``; it ends in its unit where it has one.
+    unit : str
+        SI unit ('m', 'V', '1', 'rad/s', ...).
+    meaning : str
+        What it is, for the README table.
+    """
+
+    name: str
+    unit: str
+    meaning: str
+
+
+@dataclass(frozen=True)
+class TopicContract:
+    """A topic: its name, type, QoS, and channel layout.
+
+    Attributes
+    ----------
+    name : str
+        Absolute topic name.
+    msg_type : type
+        The rclpy message class.
+    qos : QoSProfile
+    qos_name : str
+        Name of the profile in this module, for documentation.
+    description : str
+    channels : tuple of Channel, or None
+        Fixed channel layout in ``position``; None where the layout depends on the model
+        (the names in each message then say what each value is).
+    status : str
+        'active' for topics the graph publishes now; 'planned' for the contracts of later
+        nodes (estimators, controllers), defined here so that their names are fixed.
+    """
+
+    name: str
+    msg_type: type
+    qos: QoSProfile
+    qos_name: str
+    description: str
+    channels: tuple[Channel, ...] | None = None
+    status: str = 'active'
+
+    @property
+    def type_name(self) -> str:
+        """ROS 2 type string, e.g. 'sensor_msgs/msg/JointState'."""
+        module = self.msg_type.__module__.split('.')[0]
+        return f'{module}/msg/{self.msg_type.__name__}'
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        """Names of the fixed channels; empty for a variable layout."""
+        return tuple(c.name for c in self.channels or ())
+
+    def encode(
+        self,
+        stamp_ns: int,
+        values: Sequence[float] | NDArray[np.float64],
+        names: Sequence[str] | None = None,
+    ) -> JointState:
+        """Build a JointState for this topic.
+
+        Parameters
+        ----------
+        stamp_ns : int
+            Sample time [ns].
+        values : sequence of float
+            Channel values in SI units, in channel order.
+        names : sequence of str, optional
+            Channel names, required for a variable layout.
+        """
+        if self.msg_type is not JointState:
+            raise TypeError(f'{self.name} is not a JointState topic')
+        if names is None:
+            if self.channels is None:
+                raise ContractViolation(f'{self.name} has a variable layout: give names')
+            names = self.channel_names
+        values = [float(v) for v in values]
+        if len(values) != len(names):
+            raise ContractViolation(
+                f'{self.name}: {len(values)} values for {len(names)} channels')
+        msg = JointState()
+        msg.header.stamp = stamp_from_ns(stamp_ns)
+        msg.header.frame_id = 'beam'
+        msg.name = list(names)
+        msg.position = values
+        return msg
+
+    def decode(self, msg: object) -> tuple[int, NDArray[np.float64]]:
+        """Return (stamp [ns], values) of a JointState of this topic.
+
+        Works on rclpy messages and on rosbags-deserialised ones alike.
+
+        Raises
+        ------
+        ContractViolation
+            The channel names are not the contract's (fixed layouts only).
+        NonFiniteSampleError
+            A value is NaN or Inf.
+        """
+        stamp_ns = stamp_to_ns(msg.header.stamp)  # type: ignore[attr-defined]
+        values = np.asarray(msg.position, dtype=float)  # type: ignore[attr-defined]
+        if self.channels is not None:
+            names = tuple(msg.name)  # type: ignore[attr-defined]
+            if names != self.channel_names:
+                raise ContractViolation(
+                    f'{self.name}: channels {names} do not match {self.channel_names}')
+        if values.size and not np.all(np.isfinite(values)):
+            bad = [n for n, v in zip(msg.name, values) if not math.isfinite(v)]  # type: ignore
+            raise NonFiniteSampleError(
+                f'{self.name} sample at t = {stamp_ns * 1e-9:.6f} s has non-finite '
+                f'channel(s) {bad}: {values.tolist()}')
+        return stamp_ns, values
+
+
+def stamp_from_ns(stamp_ns: int) -> Time:
+    """builtin_interfaces/Time from integer nanoseconds (non-negative)."""
+    if stamp_ns < 0:
+        raise ValueError(f'negative stamp {stamp_ns} ns')
+    sec, nanosec = divmod(int(stamp_ns), NANOSECONDS_PER_SECOND)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def stamp_to_ns(stamp: object) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time (rclpy or rosbags)."""
+    return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)  # type: ignore
+
+
+def sample_stamp_ns(index: int, sample_rate_hz: float) -> int:
+    """Stamp of sample ``index`` at ``sample_rate_hz``: round(k / f_s) in ns, from t = 0."""
+    return int(round(index * NANOSECONDS_PER_SECOND / sample_rate_hz))
+
+
+def clock_message(stamp_ns: int) -> Clock:
+    """rosgraph_msgs/Clock at ``stamp_ns``."""
+    msg = Clock()
+    msg.clock = stamp_from_ns(stamp_ns)
+    return msg
+
+
+def modal_message(
+    stamp_ns: int,
+    natural_frequency: Sequence[float],
+    damping_ratio: Sequence[float],
+    input_gain: Sequence[float],
+) -> JointState:
+    """JointState of modal parameters: names mode1..n, position omega, velocity zeta,
+    effort b_bar."""
+    count = len(natural_frequency)
+    if not len(damping_ratio) == len(input_gain) == count:
+        raise ContractViolation('omega, zeta and b_bar need one entry per mode')
+    msg = JointState()
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    msg.header.frame_id = 'beam'
+    msg.name = [f'mode{i + 1}' for i in range(count)]
+    msg.position = [float(v) for v in natural_frequency]
+    msg.velocity = [float(v) for v in damping_ratio]
+    msg.effort = [float(v) for v in input_gain]
+    return msg
+
+
+def decode_modal(msg: object) -> tuple[int, NDArray[np.float64], NDArray[np.float64],
+                                      NDArray[np.float64]]:
+    """(stamp [ns], omega [rad/s], zeta [-], b_bar) of a modal-parameter JointState."""
+    return (stamp_to_ns(msg.header.stamp),  # type: ignore[attr-defined]
+            np.asarray(msg.position, dtype=float),  # type: ignore[attr-defined]
+            np.asarray(msg.velocity, dtype=float),  # type: ignore[attr-defined]
+            np.asarray(msg.effort, dtype=float))  # type: ignore[attr-defined]
+
+
+def diagnostics_message(
+    stamp_ns: int, name: str, level: int, message: str, values: dict[str, object]
+) -> DiagnosticArray:
+    """A one-status diagnostic_msgs/DiagnosticArray (level: DiagnosticStatus.OK/WARN/ERROR)."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    status = DiagnosticStatus()
+    status.level = bytes([level])
+    status.name = name
+    status.message = message
+    status.hardware_id = 'beam'
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    msg.status = [status]
+    return msg
+
+
+MEASUREMENT = TopicContract(
+    name='/beam/measurement',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Plant or DAQ sample k, stamped t_k',
+    channels=(
+        Channel('tip_displacement_m', 'm', 'tip displacement w(L, t_k), noisy as measured'),
+        Channel('strain', '1', 'surface strain at the gauge, noisy and quantised'),
+        Channel('applied_voltage_v', 'V', 'piezo voltage held over [t_(k-1), t_k)'),
+    ),
+)
+COMMAND = TopicContract(
+    name='/beam/command',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Actuator command answering sample k, stamped t_k; the plant clips it',
+    channels=(Channel('piezo_voltage_v', 'V', 'requested piezo voltage for [t_k, t_(k+1))'),),
+)
+TRUE_OUTPUT = TopicContract(
+    name='/beam/ground_truth/output',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Simulation only: noise-free outputs at t_k',
+    channels=(
+        Channel('tip_displacement_m', 'm', 'true tip displacement'),
+        Channel('strain', '1', 'true gauge strain'),
+        Channel('applied_voltage_v', 'V', 'voltage held over [t_(k-1), t_k)'),
+    ),
+)
+TRUE_STATE = TopicContract(
+    name='/beam/ground_truth/state',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description=('Simulation only: model state at t_k; name = coordinates (eta_i [m] modal, '
+                 'w_k [m] nodal, xr_i reduced), position = q, velocity = dq/dt'),
+)
+TRUE_MODAL = TopicContract(
+    name='/beam/ground_truth/modal_parameters',
+    msg_type=JointState,
+    qos=LATCHED_QOS,
+    qos_name='LATCHED_QOS',
+    description=('Simulation only: true omega_i [rad/s] (position), zeta_i (velocity), '
+                 'b_bar_i [m/(s^2 V)] (effort) of the simulated model'),
+)
+CLOCK = TopicContract(
+    name='/clock',
+    msg_type=Clock,
+    qos=CLOCK_QOS,
+    qos_name='CLOCK_QOS',
+    description='Simulation time t_k, published by the plant each sample',
+)
+PLANT_DIAGNOSTICS = TopicContract(
+    name='/beam/plant/diagnostics',
+    msg_type=DiagnosticArray,
+    qos=DIAGNOSTICS_QOS,
+    qos_name='DIAGNOSTICS_QOS',
+    description=('Plant counters: samples, lockstep timeouts, late, rejected and clipped '
+                 'commands'),
+)
+STATE_ESTIMATE = TopicContract(
+    name='/beam/estimation/states',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Estimated states answering sample k (x1_hat [m], x2_hat [m/s], ...)',
+    status='planned',
+)
+PARAMETER_ESTIMATE = TopicContract(
+    name='/beam/estimation/parameters',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Estimated parameter vector Theta_hat answering sample k',
+    status='planned',
+)
+MODAL_ESTIMATE = TopicContract(
+    name='/beam/estimation/modal_parameters',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Estimated omega_i (position), zeta_i (velocity), b_bar_i (effort)',
+    status='planned',
+)
+EXCITATION_LEVEL = TopicContract(
+    name='/beam/estimation/excitation',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Persistent-excitation monitor: lambda_min(P) and adaptation state',
+    status='planned',
+)
+DISTURBANCE_ESTIMATE = TopicContract(
+    name='/beam/estimation/disturbance',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description='Unknown-dynamics estimate F_w_hat [m/s^2] answering sample k',
+    status='planned',
+)
+ESTIMATION_DIAGNOSTICS = TopicContract(
+    name='/beam/estimation/diagnostics',
+    msg_type=DiagnosticArray,
+    qos=DIAGNOSTICS_QOS,
+    qos_name='DIAGNOSTICS_QOS',
+    description='Estimator counters: rejected samples, gaps, frozen adaptation',
+    status='planned',
+)
+CONTROL_DIAGNOSTICS = TopicContract(
+    name='/beam/control/diagnostics',
+    msg_type=DiagnosticArray,
+    qos=DIAGNOSTICS_QOS,
+    qos_name='DIAGNOSTICS_QOS',
+    description='Controller counters: saturation, watchdog, internal estimates',
+    status='planned',
+)
+
+TOPICS: tuple[TopicContract, ...] = (
+    MEASUREMENT, COMMAND, TRUE_OUTPUT, TRUE_STATE, TRUE_MODAL, CLOCK, PLANT_DIAGNOSTICS,
+    STATE_ESTIMATE, PARAMETER_ESTIMATE, MODAL_ESTIMATE, EXCITATION_LEVEL,
+    DISTURBANCE_ESTIMATE, ESTIMATION_DIAGNOSTICS, CONTROL_DIAGNOSTICS,
+)
+
+
+def topic(name: str) -> TopicContract:
+    """The contract of topic ``name``."""
+    for contract in TOPICS:
+        if contract.name == name:
+            return contract
+    raise KeyError(f'no contract for topic {name!r}; known: {[t.name for t in TOPICS]}')
+
+
+def markdown_table() -> str:
+    """The README topic table, generated from :data:`TOPICS`."""
+    lines = [
+        '| topic | type | QoS | status | content |',
+        '|---|---|---|---|---|',
+    ]
+    for contract in TOPICS:
+        content = contract.description
+        if contract.channels:
+            chans = '; '.join(
+                f'`{c.name}` [{c.unit}] {c.meaning}' for c in contract.channels)
+            content = f'{content}. Channels: {chans}'
+        lines.append(
+            f'| `{contract.name}` | `{contract.type_name}` | `{contract.qos_name}` | '
+            f'{contract.status} | {content} |')
+    return '\n'.join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the topic table as Markdown."""
+    del argv
+    sys.stdout.write(markdown_table() + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
