@@ -1,0 +1,250 @@
+"""The thesis's published numerical beam models, as named presets.
+
+Each preset is a modal model in the coordinates eta of (2.92), x = [eta, eta'], with unit
+modal masses, so that eta_i'' + c_i eta_i' + k_i eta_i = b_i u with the published k_i
+[1/s^2], c_i [1/s] and b_i [m/(s^2 V)]. The tip row is the published one, W_i(L) = 2 (-1)^i.
+The thesis prints no strain output for these models; their strain row is that of the
+physical mode shapes, (h/2) W_i''(x_gauge) for the default
+:class:`~beam_plant.properties.BeamSetup`. The release states are the published ones for a
+0.01 m tip release, scaled to a 1 m release. The input gains keep the published signs,
+which make the static tip deflection negative for a positive voltage, the opposite of the
+physical model (see the input-sign note in :mod:`beam_plant.galerkin`).
+
+=================== ========== ======================================================
+name                 equation   content
+=================== ========== ======================================================
+'one_mode_2_110'     (2.110)    1 mode: 1532.98, 1.62, 9.64; x(0) = [-0.005, 0]
+'two_mode_2_112'     (2.112)    2 modes: adds 60207, 1.62, 16.1493
+'three_mode_2_116'   (2.116)    3 modes: adds 472020, 1.62, -16.1722
+'io_4_25'            (4.25)     2 modes from omega, zeta, b_bar of (4.3)
+'one_mode_ch3'       (3.2)      Theta1 = 0.83, Theta2 = 1600, b11 = 9.64 (assumed)
+=================== ========== ======================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.signal import ss2tf
+
+from beam_plant.galerkin import DEFAULT_SETUP, mode_shape
+from beam_plant.model import LinearBeamModel, SecondOrderModel, TIP_ROW
+from beam_plant.properties import BeamSetup
+
+PUBLISHED_RELEASE_M = 0.01
+"""Tip release [m] for which the thesis prints its initial states."""
+
+IO_4_25_NATURAL_FREQUENCY = (39.1533, 245.3711)
+IO_4_25_DAMPING_RATIO = (0.0207, 0.13)
+IO_4_25_INPUT_GAIN = (9.64, 16.1493)
+
+
+def modal_strain_row(n_modes: int, setup: BeamSetup = DEFAULT_SETUP) -> NDArray[np.float64]:
+    """Surface strain per unit modal coordinate, (h/2) W_i''(x_gauge), i = 1..n [1/m].
+
+    Parameters
+    ----------
+    n_modes : int
+        Number of modes n.
+    setup : BeamSetup
+        Beam thickness h [m], length L [m] and gauge position [m].
+    """
+    beam = setup.beam
+    return np.array([
+        0.5 * beam.thickness * float(mode_shape(i, setup.gauge.position_m, beam.length, 2))
+        for i in range(1, n_modes + 1)])
+
+
+def _modal_model(name: str, stiffness: ArrayLike, damping: ArrayLike, input_gain: ArrayLike,
+                 tip_row: ArrayLike, published_release: ArrayLike, description: str
+                 ) -> LinearBeamModel:
+    """x = [eta, eta'] with eta'' + diag(c) eta' + diag(k) eta = b u, unit modal masses."""
+    k = np.asarray(stiffness, dtype=float)
+    n = k.size
+    second_order = SecondOrderModel(
+        mass=np.eye(n), damping=np.diag(np.asarray(damping, dtype=float)),
+        stiffness=np.diag(k), input_vector=np.asarray(input_gain, dtype=float),
+        output_matrix=np.vstack([np.asarray(tip_row, dtype=float), modal_strain_row(n)]))
+    a, b, c = second_order.state_space()
+    names = tuple(f'eta{i}' for i in range(1, n + 1)) + tuple(
+        f'eta{i}_dot' for i in range(1, n + 1))
+    release = np.asarray(published_release, dtype=float) / PUBLISHED_RELEASE_M
+    return LinearBeamModel(
+        name=f'preset:{name}', a=a, b=b, c=c, d=np.zeros((2, 1)), state_names=names,
+        unit_release_state=release, second_order=second_order, description=description)
+
+
+def one_mode_2_110() -> LinearBeamModel:
+    """(2.110): x2' = -1532.98 x1 - 1.62 x2 + 9.64 u, tip = -2 x1; x(0) = [-0.005, 0] (2.111)."""
+    return _modal_model(
+        'one_mode_2_110', [1532.98], [1.62], [9.64], [-2.0], [-0.005, 0.0],
+        'one-mode Galerkin model as published, (2.110)-(2.111)')
+
+
+def two_mode_2_112() -> LinearBeamModel:
+    """(2.112): stiffness 1532.98, 60207; damping 1.62; input 9.64, 16.1493; (2.115) release."""
+    return _modal_model(
+        'two_mode_2_112', [1532.98, 60207.0], [1.62, 1.62], [9.64, 16.1493], [-2.0, 2.0],
+        [-0.0058, -0.0008, 0.0, 0.0],
+        'two-mode Galerkin model as published, (2.112), release (2.115)')
+
+
+def three_mode_2_116() -> LinearBeamModel:
+    """(2.116): adds 472020, 1.62 and input -16.1722; tip -2, 2, -2; (2.119) release."""
+    return _modal_model(
+        'three_mode_2_116', [1532.98, 60207.0, 472020.0], [1.62, 1.62, 1.62],
+        [9.64, 16.1493, -16.1722], [-2.0, 2.0, -2.0],
+        [-0.0057, -0.0009, -0.0002, 0.0, 0.0, 0.0],
+        'three-mode Galerkin model as published, (2.116), release (2.119)')
+
+
+def io_4_25() -> LinearBeamModel:
+    """The two-mode model (4.2)-(4.3) behind the I/O model (4.25).
+
+    k_bar_i = -omega_i^2, c_bar_i = -2 zeta_i omega_i with omega = 39.1533, 245.3711 rad/s,
+    zeta = 0.0207, 0.13 and b_bar = 9.64, 16.1493; C_bar = [-2, 2, 0, 0]. Its transfer
+    function (4.4)-(4.5) has the coefficients printed in (4.25). Release as (2.115).
+    """
+    omega = np.array(IO_4_25_NATURAL_FREQUENCY)
+    zeta = np.array(IO_4_25_DAMPING_RATIO)
+    return _modal_model(
+        'io_4_25', omega ** 2, 2.0 * zeta * omega, IO_4_25_INPUT_GAIN, [-2.0, 2.0],
+        [-0.0058, -0.0008, 0.0, 0.0],
+        'two-mode model (4.3) of the I/O model (4.25), release (2.115)')
+
+
+def one_mode_ch3() -> LinearBeamModel:
+    """The one-mode simulation plant of Ch. 3, (3.2): x2' = -0.83 x2 - 1600 x1 + b11 u.
+
+    Theta1 = c11/m11 = 0.83 [1/s] and Theta2 = k11/m11 = 1600 [1/s^2] are the values of
+    Section 3.3.1.1. The thesis does not print b11 = z1/m11 for Ch. 3; the 9.64 of (2.110)
+    is assumed. (3.2) outputs y = x1 = eta; here the tip row is W_1(L) eta = -2 x1, so that
+    row 0 is the tip displacement like every other model. Release as (2.111).
+    """
+    return _modal_model(
+        'one_mode_ch3', [1600.0], [0.83], [9.64], [-2.0], [-0.005, 0.0],
+        'one-mode estimation plant of Ch. 3, (3.2) with Theta = (0.83, 1600), b11 = 9.64 '
+        'assumed from (2.110)')
+
+
+PRESETS: dict[str, Callable[[], LinearBeamModel]] = {
+    'one_mode_2_110': one_mode_2_110,
+    'two_mode_2_112': two_mode_2_112,
+    'three_mode_2_116': three_mode_2_116,
+    'io_4_25': io_4_25,
+    'one_mode_ch3': one_mode_ch3,
+}
+"""Preset name -> zero-argument factory of the published model."""
+
+
+def make_preset(name: str) -> LinearBeamModel:
+    """Build the preset ``name``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name; the message lists the valid names.
+    """
+    factory = PRESETS.get(name)
+    if factory is None:
+        raise ValueError(f'unknown preset {name!r}; valid presets: {", ".join(PRESETS)}')
+    return factory()
+
+
+@dataclass(frozen=True)
+class IOCoefficients:
+    """Coefficients of the two-mode tip transfer function (4.4).
+
+    G(s) = (b2 s^2 + b1 s + b0) / (s^4 + a3 s^3 + a2 s^2 + a1 s + a0), u in V, y in m.
+
+    Attributes
+    ----------
+    a3, a2, a1, a0 : float
+        Monic denominator [1/s, 1/s^2, 1/s^3, 1/s^4].
+    b2, b1, b0 : float
+        Numerator [m/(V s^2), m/(V s^3), m/(V s^4)].
+    """
+
+    a3: float
+    a2: float
+    a1: float
+    a0: float
+    b2: float
+    b1: float
+    b0: float
+
+    @property
+    def denominator(self) -> NDArray[np.float64]:
+        """[1, a3, a2, a1, a0]."""
+        return np.array([1.0, self.a3, self.a2, self.a1, self.a0])
+
+    @property
+    def numerator(self) -> NDArray[np.float64]:
+        """[b2, b1, b0]."""
+        return np.array([self.b2, self.b1, self.b0])
+
+
+def io_coefficients(model: LinearBeamModel) -> IOCoefficients:
+    """(4.4) coefficients of the tip transfer function of a 4-state model, by ss2tf.
+
+    Parameters
+    ----------
+    model : LinearBeamModel
+        A model of order 4 whose tip output has relative degree 2 (no feedthrough and
+        C B = 0, as for any second-order mechanical model).
+
+    Raises
+    ------
+    ValueError
+        If the model is not of order 4 or the tip output has relative degree below 2.
+    """
+    if model.order != 4:
+        raise ValueError(f'(4.4) needs a 4-state model, {model.name} has {model.order}')
+    tip = model.c[TIP_ROW:TIP_ROW + 1]
+    numerator, denominator = ss2tf(model.a, model.b, tip, model.d[TIP_ROW:TIP_ROW + 1])
+    numerator = np.atleast_2d(numerator)[0] / denominator[0]
+    denominator = denominator / denominator[0]
+    scale = max(float(np.max(np.abs(numerator))), np.finfo(float).tiny)
+    if np.any(np.abs(numerator[:2]) > 1e-9 * scale):
+        raise ValueError(f'tip output of {model.name} has relative degree < 2')
+    return IOCoefficients(
+        a3=float(denominator[1]), a2=float(denominator[2]), a1=float(denominator[3]),
+        a0=float(denominator[4]), b2=float(numerator[2]), b1=float(numerator[3]),
+        b0=float(numerator[4]))
+
+
+def io_coefficients_from_modes(natural_frequency: ArrayLike, damping_ratio: ArrayLike,
+                               input_gain: ArrayLike) -> IOCoefficients:
+    """(4.5) from the modal parameters of (4.3), with tip coefficients W_i(L) = 2 (-1)^i.
+
+    k_bar_i = -omega_i^2, c_bar_i = -2 zeta_i omega_i, and with C_bar = [-2, 2, 0, 0]:
+    b2 = 2 b_bar2 - 2 b_bar1, b1 = 2 b_bar1 c_bar2 - 2 b_bar2 c_bar1,
+    b0 = 2 b_bar1 k_bar2 - 2 b_bar2 k_bar1, a3 = -c_bar1 - c_bar2,
+    a2 = -k_bar1 - k_bar2 + c_bar1 c_bar2, a1 = c_bar1 k_bar2 + k_bar1 c_bar2,
+    a0 = k_bar1 k_bar2.
+
+    Parameters
+    ----------
+    natural_frequency : array_like, shape (2,)
+        omega_1, omega_2 [rad/s].
+    damping_ratio : array_like, shape (2,)
+        zeta_1, zeta_2 [-].
+    input_gain : array_like, shape (2,)
+        b_bar_1, b_bar_2 [m/(s^2 V)].
+    """
+    omega = np.asarray(natural_frequency, dtype=float)
+    zeta = np.asarray(damping_ratio, dtype=float)
+    gain = np.asarray(input_gain, dtype=float)
+    if omega.shape != (2,) or zeta.shape != (2,) or gain.shape != (2,):
+        raise ValueError('(4.5) needs exactly two modes')
+    k1, k2 = -omega ** 2
+    c1, c2 = -2.0 * zeta * omega
+    b_bar1, b_bar2 = gain
+    return IOCoefficients(
+        a3=float(-c1 - c2), a2=float(-k1 - k2 + c1 * c2), a1=float(c1 * k2 + k1 * c2),
+        a0=float(k1 * k2), b2=float(2.0 * b_bar2 - 2.0 * b_bar1),
+        b1=float(2.0 * b_bar1 * c2 - 2.0 * b_bar2 * c1),
+        b0=float(2.0 * b_bar1 * k2 - 2.0 * b_bar2 * k1))
