@@ -113,7 +113,13 @@ class LinearBeamModel:
         """Natural frequencies, damping ratios and input gains of the underdamped modes."""
         cached = self._cache.get('modal')
         if cached is None:
-            cached = modal_parameters(self.a, self.b, self.c[TIP_ROW])
+            # The eigenvalues come from the well-scaled realisation of the simulator: eig of
+            # a stiff companion A (the FD model at K = 500) misplaces omega_1 by ~1e-3.
+            from beam_plant.simulation import modal_decomposition  # imports this module
+
+            decomposition = modal_decomposition(self)
+            cached = _modal_parameters_from_residues(
+                decomposition.eigenvalues, decomposition.output[TIP_ROW] * decomposition.input)
             self._cache['modal'] = cached
         return cached  # type: ignore[return-value]
 
@@ -159,6 +165,13 @@ def modal_parameters(
     eigenvalues, right = np.linalg.eig(a)
     left_b = np.linalg.solve(right, b[:, 0].astype(complex))
     residues = (tip_row @ right) * left_b
+    return _modal_parameters_from_residues(eigenvalues, residues)
+
+
+def _modal_parameters_from_residues(
+    eigenvalues: NDArray[np.complex128], residues: NDArray[np.complex128]
+) -> ModalParameters:
+    """:class:`ModalParameters` from the eigenvalues and the tip-output residues."""
     upper = np.flatnonzero(eigenvalues.imag > 1e-9 * np.maximum(1.0, np.abs(eigenvalues)))
     order = upper[np.argsort(np.abs(eigenvalues[upper]))]
     lam = eigenvalues[order]
