@@ -15,6 +15,10 @@ PYTEST := $(PY) -m pytest -p no:cacheprovider
 # The ROS wheels re-exec Python once to set their loader path; a guard inherited from another
 # venv's Python would skip that step for this one.
 unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
+# DDS discovery stays on this machine; single-threaded BLAS keeps the nodes' loops from
+# fighting over the two cores. Both can be overridden from the environment.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: setup test test-all lint demo bench colcon clean
 

@@ -1,0 +1,429 @@
+"""Plant node: schedules :class:`beam_plant.plant.PlantSimulation` on the ROS graph.
+
+Publishes, every sample k, the measurement, the noise-free outputs and the model state, all
+stamped t_k, and /clock = t_k. Two scheduling modes:
+
+- ``lockstep``: sample k+1 is computed when the command stamped t_k arrives, or after
+  ``lockstep_timeout_s`` of wall time, when the last command is held and the timeout is
+  counted. Runs as fast as the loop allows and is exactly reproducible.
+- ``realtime``: a steady-clock timer at the sample rate steps the model with the latest
+  command; a sample whose command had not arrived by the next tick is a deadline miss.
+
+Run: ``ros2 run beam_plant plant --ros-args -p model:=fd -p nodes:=10`` or
+``python -m beam_plant.plant_node --ros-args ...``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+import sys
+import time
+from typing import Any, Sequence
+
+from beam_msgs_py import contracts
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from beam_plant.model import LinearBeamModel
+from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
+from beam_plant.presets import PRESETS
+from beam_plant.sensors import ActuatorChain, SensorChain
+
+MODES = ('lockstep', 'realtime')
+LENGTH_M = 0.36
+
+# Settings that may change while running; all others are structural (read-only).
+RUNTIME_SETTINGS = (
+    'tip_noise_std_m', 'strain_noise_std', 'tip_quantum_m', 'strain_quantum',
+    'amplifier_gain', 'voltage_min_v', 'voltage_max_v')
+
+
+def _float(description: str, low: float, high: float, read_only: bool = True
+           ) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        description=description, read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)])
+
+
+def _int(description: str, low: int, high: int, read_only: bool = True) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        description=description, read_only=read_only,
+        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)])
+
+
+def _text(description: str, read_only: bool = True) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, read_only=read_only)
+
+
+PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    'model': ('galerkin', _text(
+        "Plant model: 'galerkin', 'fd', 'reduced' (balanced truncation of fd) or a preset: "
+        + ', '.join(PRESETS))),
+    'modes': (2, _int('Galerkin modes [-]', 1, 6)),
+    'nodes': (10, _int('Finite-difference nodes K [-] (fd, reduced)', 4, 2000)),
+    'reduced_order': (4, _int('Balanced-truncation order r [-] (reduced)', 1, 4000)),
+    'sample_rate_hz': (800.0, _float('Sample rate f_s [Hz]', 1e-3, 1e6)),
+    'submerged_length_m': (0.0, _float('Submersion depth from the free end [m]', 0.0, LENGTH_M)),
+    'tip_release_m': (0.01, _float('Initial tip displacement, released from rest [m]',
+                                   -0.1, 0.1)),
+    'release_shape': ('static', _text(
+        "Initial deflected shape: 'static' (tip-load shape) or 'thesis' ((2.113) collocation "
+        'for galerkin, linear profile for fd)')),
+    'patch_start_m': (PlantConfig.patch_start_m, _float('Piezo patch start x_a [m]', 0.0,
+                                                        LENGTH_M)),
+    'patch_end_m': (PlantConfig.patch_end_m, _float('Piezo patch end x_b [m]', 0.0, LENGTH_M)),
+    'gauge_position_m': (PlantConfig.gauge_position_m, _float('Strain gauge position [m]', 0.0,
+                                                              LENGTH_M)),
+    'added_mass_coefficient': (PlantConfig.added_mass_coefficient, _float(
+        'Added-mass coefficient C_a of m_a = C_a rho_d A (2.58) [-]', 0.0, 1e4)),
+    'fluid_gap_m': (PlantConfig.fluid_gap_m, _float(
+        'Beam-to-wall gap w0 of the squeeze film (2.66) [m]', 1e-6, 10.0)),
+    'tip_noise_std_m': (0.0, _float('Tip displacement noise std [m]', 0.0, 1.0, False)),
+    'strain_noise_std': (0.0, _float('Gauge strain noise std [-]', 0.0, 1.0, False)),
+    'tip_quantum_m': (0.0, _float('Tip displacement quantum, 0 = none [m]', 0.0, 1.0, False)),
+    'strain_quantum': (0.0, _float('ADC strain quantum (LSB), 0 = none [-]', 0.0, 1.0, False)),
+    'noise_seed': (0, _int('Seed of the noise generator [-]', 0, 2 ** 31 - 1)),
+    'amplifier_gain': (1.0, _float('Amplifier gain, applied = gain * command [V/V]', 1e-6,
+                                   1e3, False)),
+    'voltage_min_v': (-100.0, _float('Lower piezo voltage limit [V]', -1e4, 1e4, False)),
+    'voltage_max_v': (250.0, _float('Upper piezo voltage limit [V]', -1e4, 1e4, False)),
+    'mode': ('lockstep', _text("Scheduling: 'lockstep' or 'realtime'")),
+    'lockstep_timeout_s': (0.5, _float(
+        'Lockstep: wall time to wait for a command before holding the last one [s]',
+        1e-4, 3600.0, False)),
+    'startup_wait_s': (5.0, _float(
+        'Wall time to wait for a measurement subscriber before the first sample [s]',
+        0.0, 3600.0)),
+    'duration_s': (0.0, _float('Simulated time after which the node stops, 0 = run on [s]',
+                               0.0, 1e7)),
+    'ground_truth_max_coordinates': (64, _int(
+        'At most this many coordinates on the ground-truth state topic (evenly spaced '
+        'subset for large FD models) [-]', 1, 10000)),
+    'diagnostics_period_s': (1.0, _float('Simulated time between diagnostics [s]', 1e-3,
+                                         1e6)),
+}
+
+
+def markdown_parameter_table() -> str:
+    """The README table of the plant node's parameters, generated from :data:`PARAMETERS`."""
+    lines = ['| parameter | default | range | runtime | meaning |', '|---|---|---|---|---|']
+    for name, (default, descriptor) in PARAMETERS.items():
+        span = ''
+        if descriptor.floating_point_range:
+            bounds = descriptor.floating_point_range[0]
+            span = f'{bounds.from_value:g} .. {bounds.to_value:g}'
+        elif descriptor.integer_range:
+            bounds = descriptor.integer_range[0]
+            span = f'{bounds.from_value} .. {bounds.to_value}'
+        shown = f'{default:.6g}' if isinstance(default, float) else repr(default)
+        runtime = 'no' if descriptor.read_only else 'yes'
+        lines.append(f'| `{name}` | `{shown}` | {span} | {runtime} | {descriptor.description} |')
+    return '\n'.join(lines)
+
+
+class PlantNode(Node):
+    """The simulated beam on the graph (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant', **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        self._check_choice('mode', MODES)
+        try:
+            self.config = PlantConfig(**{
+                f.name: self.get_parameter(f.name).value for f in fields(PlantConfig)})
+        except PlantConfigError as error:
+            raise PlantConfigError(error.parameter, str(error).split(': ', 1)[1]) from None
+        self.mode = str(self.get_parameter('mode').value)
+        self.duration_s = float(self.get_parameter('duration_s').value)
+        self.lockstep_timeout_s = float(self.get_parameter('lockstep_timeout_s').value)
+
+        build_start = time.perf_counter()
+        self.simulation = PlantSimulation(self.config)
+        self.build_time_s = time.perf_counter() - build_start
+        self.model: LinearBeamModel = self.simulation.model
+        self._truth_rows, self._truth_names, self._has_velocity = self._truth_layout(
+            int(self.get_parameter('ground_truth_max_coordinates').value))
+
+        self.counters = {
+            'samples': 0, 'lockstep_timeouts': 0, 'deadline_misses': 0, 'late_commands': 0,
+            'rejected_commands': 0, 'clipped_commands': 0}
+        self.done = False
+        self._command_v = 0.0
+        self._command_stamp_ns = -1
+        self._waiting_for_start = True
+        self._start_wall = time.monotonic()
+        self._first_sample_wall: float | None = None
+        self._diag_every = max(1, int(round(
+            float(self.get_parameter('diagnostics_period_s').value)
+            * self.config.sample_rate_hz)))
+
+        self._pub_measurement = self.create_publisher(
+            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, contracts.MEASUREMENT.qos)
+        self._pub_output = self.create_publisher(
+            contracts.TRUE_OUTPUT.msg_type, contracts.TRUE_OUTPUT.name, contracts.TRUE_OUTPUT.qos)
+        self._pub_state = self.create_publisher(
+            contracts.TRUE_STATE.msg_type, contracts.TRUE_STATE.name, contracts.TRUE_STATE.qos)
+        self._pub_modal = self.create_publisher(
+            contracts.TRUE_MODAL.msg_type, contracts.TRUE_MODAL.name, contracts.TRUE_MODAL.qos)
+        self._pub_clock = self.create_publisher(
+            contracts.CLOCK.msg_type, contracts.CLOCK.name, contracts.CLOCK.qos)
+        self._pub_diag = self.create_publisher(
+            contracts.PLANT_DIAGNOSTICS.msg_type, contracts.PLANT_DIAGNOSTICS.name,
+            contracts.PLANT_DIAGNOSTICS.qos)
+        self._sub_command = self.create_subscription(
+            contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
+            contracts.COMMAND.qos)
+        self.add_on_set_parameters_callback(self.on_validate_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._publish_modal_parameters()
+        if self.mode == 'lockstep':
+            self._timeout_timer = self.create_timer(
+                self.lockstep_timeout_s, self.on_lockstep_timeout, clock=self._steady)
+            self._timeout_timer.cancel()
+            self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
+        else:
+            self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
+            self._tick_timer = None
+        modal = self.model.modal_parameters()
+        self.get_logger().info(
+            f'{self.model.name} ({self.model.order} states) built in {self.build_time_s:.3f} s; '
+            f'omega = {np.round(modal.natural_frequency[:4], 3).tolist()} rad/s; '
+            f'{self.mode} at {self.config.sample_rate_hz:g} Hz')
+
+    # -- parameters ----------------------------------------------------------------------
+    def _check_choice(self, name: str, choices: Sequence[str]) -> None:
+        value = self.get_parameter(name).value
+        if value not in choices:
+            raise PlantConfigError(name, f'choose one of {list(choices)}, got {value!r}')
+
+    def on_validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse runtime changes that would make an invalid configuration."""
+        changes = {p.name: p.value for p in params if p.name in RUNTIME_SETTINGS}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            self.config.replace(**changes)
+        except PlantConfigError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply accepted runtime changes from the next sample on."""
+        changes = {p.name: p.value for p in params if p.name in RUNTIME_SETTINGS}
+        if changes:
+            self.config = self.config.replace(**changes)
+            sim = self.simulation
+            sim.set_actuator(ActuatorChain(
+                amplifier_gain=self.config.amplifier_gain,
+                voltage_min_v=self.config.voltage_min_v,
+                voltage_max_v=self.config.voltage_max_v))
+            # The new settings continue the same noise stream.
+            new_sensors = SensorChain(
+                tip_noise_std_m=self.config.tip_noise_std_m,
+                strain_noise_std=self.config.strain_noise_std,
+                tip_quantum_m=self.config.tip_quantum_m,
+                strain_quantum=self.config.strain_quantum, seed=self.config.noise_seed)
+            new_sensors.adopt_generator(sim.sensors)
+            sim.sensors = new_sensors
+
+    # -- ground truth layout ---------------------------------------------------------------
+    def _truth_layout(self, max_coordinates: int) -> tuple[np.ndarray, list[str], bool]:
+        names = self.model.state_names
+        n = self.model.order
+        has_velocity = self.model.second_order is not None
+        count = n // 2 if has_velocity else n
+        chosen = np.unique(np.round(np.linspace(0, count - 1, min(count, max_coordinates))
+                                    ).astype(int))
+        if has_velocity and chosen[-1] != count - 1:
+            chosen[-1] = count - 1
+        rows = np.concatenate([chosen, chosen + count]) if has_velocity else chosen
+        return rows, [names[i] for i in chosen], has_velocity
+
+    # -- scheduling ------------------------------------------------------------------------
+    def loop_ready(self) -> bool:
+        """True once a loop closer is connected both ways.
+
+        That is: some node publishes commands, each such node subscribes to the
+        measurement, and every subscription and publisher the graph shows is matched here.
+        Starting earlier would lose sample 0 to a controller still being discovered.
+        """
+        matched_subs = self._pub_measurement.get_subscription_count()
+        if matched_subs == 0 or matched_subs < self.count_subscribers(contracts.MEASUREMENT.name):
+            return False
+        commanders = {(i.node_namespace, i.node_name)
+                      for i in self.get_publishers_info_by_topic(contracts.COMMAND.name)}
+        listeners = {(i.node_namespace, i.node_name)
+                     for i in self.get_subscriptions_info_by_topic(contracts.MEASUREMENT.name)}
+        return (bool(commanders) and commanders <= listeners
+                and self._sub_command.get_publisher_count() >= len(commanders))
+
+    def on_start_poll(self) -> None:
+        """Wait (bounded by startup_wait_s) for the loop closer, then publish sample 0."""
+        waited = time.monotonic() - self._start_wall
+        limit = float(self.get_parameter('startup_wait_s').value)
+        ready = self.loop_ready()
+        if not ready and waited < limit:
+            return
+        self._start_timer.cancel()
+        self._waiting_for_start = False
+        self._first_sample_wall = time.monotonic()
+        if not ready:
+            self.get_logger().warning(
+                f'no controller answering {contracts.MEASUREMENT.name} with '
+                f'{contracts.COMMAND.name} after {limit:g} s; starting, holding 0 V')
+        self._publish_sample()
+        if self.mode == 'realtime':
+            self._tick_timer = self.create_timer(
+                self.config.sample_period_s, self.on_realtime_tick, clock=self._steady)
+
+    def on_command(self, msg: Any) -> None:
+        """Store (realtime) or apply (lockstep) a command."""
+        try:
+            stamp_ns, values = contracts.COMMAND.decode(msg)
+        except ValueError as error:
+            self.counters['rejected_commands'] += 1
+            self.get_logger().warning(f'command rejected, last one held: {error}',
+                                      throttle_duration_sec=1.0)
+            return
+        current = self.simulation.stamp_ns()
+        if stamp_ns < current or self.done:
+            self.counters['late_commands'] += 1
+            return
+        if stamp_ns > current:
+            self.counters['rejected_commands'] += 1
+            self.get_logger().warning(
+                f'command stamped {stamp_ns} ns is ahead of sample {current} ns; ignored',
+                throttle_duration_sec=1.0)
+            return
+        self._command_v = float(values[0])
+        self._command_stamp_ns = stamp_ns
+        if self.mode == 'lockstep' and not self._waiting_for_start:
+            self._timeout_timer.cancel()
+            self._advance()
+
+    def on_lockstep_timeout(self) -> None:
+        """No command for the current sample in time: hold the last one."""
+        self._timeout_timer.cancel()
+        if self.done:
+            return
+        self.counters['lockstep_timeouts'] += 1
+        self._advance()
+
+    def on_realtime_tick(self) -> None:
+        """Step with the latest command; count a miss if it does not answer sample k."""
+        if self.done:
+            return
+        if self._command_stamp_ns != self.simulation.stamp_ns():
+            self.counters['deadline_misses'] += 1
+        self._advance()
+
+    def _advance(self) -> None:
+        commanded = self._command_v
+        applied = self.simulation.advance(commanded)
+        if applied != commanded * self.config.amplifier_gain:
+            self.counters['clipped_commands'] += 1
+        self._publish_sample()
+
+    def _publish_sample(self) -> None:
+        sim = self.simulation
+        if self.duration_s > 0.0 and sim.index * self.config.sample_period_s > (
+                self.duration_s + 0.5 * self.config.sample_period_s):
+            self._finish()
+            return
+        sample = sim.sample()
+        stamp = sample.stamp_ns
+        self._pub_clock.publish(contracts.clock_message(stamp))
+        self._pub_output.publish(contracts.TRUE_OUTPUT.encode(stamp, sample.true))
+        rows = sim.simulator.state_rows(self._truth_rows)
+        state_msg = contracts.TRUE_STATE.encode(
+            stamp, rows[:len(self._truth_names)], names=self._truth_names)
+        if self._has_velocity:
+            state_msg.velocity = [float(v) for v in rows[len(self._truth_names):]]
+        self._pub_state.publish(state_msg)
+        self.counters['samples'] += 1
+        if sample.index % self._diag_every == 0:
+            self._publish_diagnostics(stamp)
+        if self.mode == 'lockstep':
+            self._timeout_timer.reset()
+        # The measurement goes last, so that a fast reply never overtakes the other topics.
+        self._pub_measurement.publish(contracts.MEASUREMENT.encode(stamp, sample.measured))
+
+    def _finish(self) -> None:
+        self.done = True
+        if self.mode == 'lockstep':
+            self._timeout_timer.cancel()
+        elif self._tick_timer is not None:
+            self._tick_timer.cancel()
+        self._publish_diagnostics(self.simulation.stamp_ns(self.simulation.index - 1))
+        self.get_logger().info(f'finished: {self.summary()}')
+
+    def wall_rate(self) -> tuple[float, float]:
+        """(wall time since sample 0 [s], samples per wall second)."""
+        if self._first_sample_wall is None:
+            return 0.0, 0.0
+        wall = time.monotonic() - self._first_sample_wall
+        return wall, (self.counters['samples'] - 1) / wall if wall > 0 else 0.0
+
+    def summary(self) -> str:
+        """Counters and wall-clock rate as one line."""
+        wall, rate = self.wall_rate()
+        counters = ', '.join(f'{k} {v}' for k, v in self.counters.items())
+        return f'{counters}, wall_time_s {wall:.3f}, steps_per_second {rate:.1f}'
+
+    def _publish_diagnostics(self, stamp_ns: int) -> None:
+        problems = (self.counters['lockstep_timeouts'] + self.counters['deadline_misses']
+                    + self.counters['rejected_commands'])
+        level = 0 if problems == 0 else 1
+        values: dict[str, object] = dict(self.counters)
+        wall, rate = self.wall_rate()
+        values.update({'model': self.model.name, 'mode': self.mode,
+                       'sample_rate_hz': self.config.sample_rate_hz, 'done': self.done,
+                       'wall_time_s': f'{wall:.3f}', 'steps_per_second': f'{rate:.1f}'})
+        self._pub_diag.publish(contracts.diagnostics_message(
+            stamp_ns, 'beam_plant', level, 'ok' if level == 0 else 'commands missing', values))
+
+    def _publish_modal_parameters(self) -> None:
+        modal = self.model.modal_parameters()
+        self._pub_modal.publish(contracts.modal_message(
+            self.simulation.stamp_ns(), modal.natural_frequency, modal.damping_ratio,
+            modal.input_gain))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run beam_plant plant`` and ``python -m beam_plant.plant_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = PlantNode()
+        except (PlantConfigError, rclpy.exceptions.InvalidParameterValueException) as error:
+            sys.stderr.write(f'plant: invalid configuration: {error}\n')
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.done:
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

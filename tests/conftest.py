@@ -1,0 +1,63 @@
+"""Shared fixtures: an isolated rclpy context per test, spun in bounded loops."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import time
+from typing import Callable, Iterator
+
+from helpers.workspace import build_workspace, ColconWorkspace
+import pytest
+
+# Keep DDS discovery on this machine; set before any rclpy context exists.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
+
+@pytest.fixture
+def ros_context() -> Iterator[object]:
+    """An initialised rclpy Context, shut down after the test."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor: object, condition: Callable[[], bool], timeout_s: float = 20.0,
+               step_s: float = 0.01) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout_s`` passes."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=step_s)  # type: ignore[attr-defined]
+    return True
+
+
+@pytest.fixture(scope='session')
+def colcon_workspace(tmp_path_factory: pytest.TempPathFactory) -> ColconWorkspace:
+    """The workspace built once per session by ``colcon build --symlink-install``.
+
+    ``.install``, ``.executable(pkg, name)``, ``.environment()`` (os.environ with
+    install/setup.bash sourced).
+    """
+    return build_workspace(tmp_path_factory.mktemp('colcon'))
+
+
+@pytest.fixture(scope='session')
+def colcon_install(colcon_workspace: ColconWorkspace) -> Path:
+    """The install base of the session's colcon build (install/<pkg>/lib/<pkg>/<exe>)."""
+    return colcon_workspace.install
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test that uses the colcon build as ``colcon``."""
+    for item in items:
+        if {'colcon_workspace', 'colcon_install'} & set(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.colcon)

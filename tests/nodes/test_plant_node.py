@@ -1,0 +1,219 @@
+"""Plant node in-process: lockstep equals the model stepped directly; bad parameters refused."""
+
+from __future__ import annotations
+
+from beam_msgs_py import contracts
+from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
+from beam_plant.plant_node import PlantNode
+from conftest import spin_until
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+def feedback_law(index: int, tip_m: float) -> float:
+    """A test controller: proportional feedback on the tip plus a square wave [V]."""
+    square = 40.0 if (index // 20) % 2 == 0 else -40.0
+    return -3000.0 * tip_m + square
+
+
+class LoopCloser(Node):
+    """Answers each measurement with :func:`feedback_law`, stamped t_k, and records all."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('test_controller', **kwargs)
+        self.measured: list[tuple[int, np.ndarray]] = []
+        self.true: list[tuple[int, np.ndarray]] = []
+        self.states: list[tuple[int, list[str], np.ndarray]] = []
+        self.modal: list[object] = []
+        self.pub = self.create_publisher(
+            contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+        self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
+                                 self.on_measurement, contracts.MEASUREMENT.qos)
+        self.create_subscription(contracts.TRUE_OUTPUT.msg_type, contracts.TRUE_OUTPUT.name,
+                                 self.on_true, contracts.TRUE_OUTPUT.qos)
+        self.create_subscription(contracts.TRUE_STATE.msg_type, contracts.TRUE_STATE.name,
+                                 self.on_state, contracts.TRUE_STATE.qos)
+        self.create_subscription(contracts.TRUE_MODAL.msg_type, contracts.TRUE_MODAL.name,
+                                 self.modal.append, contracts.TRUE_MODAL.qos)
+
+    def on_measurement(self, msg: object) -> None:
+        stamp, values = contracts.MEASUREMENT.decode(msg)
+        index = len(self.measured)
+        self.measured.append((stamp, values))
+        self.pub.publish(contracts.COMMAND.encode(stamp, [feedback_law(index, values[0])]))
+
+    def on_true(self, msg: object) -> None:
+        self.true.append(contracts.TRUE_OUTPUT.decode(msg))
+
+    def on_state(self, msg: object) -> None:
+        stamp, values = contracts.TRUE_STATE.decode(msg)
+        self.states.append((stamp, list(msg.name), np.concatenate(  # type: ignore[attr-defined]
+            [values, np.asarray(msg.velocity)])))  # type: ignore[attr-defined]
+
+
+def offline_reference(cfg: PlantConfig, samples: int) -> tuple[np.ndarray, np.ndarray,
+                                                               np.ndarray]:
+    """The same loop on PlantSimulation, no ROS: (measured, true, full states)."""
+    sim = PlantSimulation(cfg)
+    measured, true, states = [], [], []
+    for index in range(samples):
+        sample = sim.sample()
+        measured.append(sample.measured)
+        true.append(sample.true)
+        states.append(sim.simulator.state.copy())
+        sim.advance(feedback_law(index, sample.measured[0]))
+    return np.array(measured), np.array(true), np.array(states)
+
+
+@pytest.mark.parametrize('overrides', [
+    {'model': 'galerkin', 'modes': 2, 'tip_noise_std_m': 1e-5, 'strain_quantum': 1e-8},
+    {'model': 'fd', 'nodes': 10, 'voltage_max_v': 30.0},
+    {'model': 'one_mode_ch3'},
+])
+def test_lockstep_node_equals_direct_model(ros_context: object, overrides: dict) -> None:
+    samples = 300
+    params = dict(overrides, mode='lockstep', sample_rate_hz=800.0,
+                  duration_s=(samples - 1) / 800.0, lockstep_timeout_s=5.0, noise_seed=7)
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+    controller = LoopCloser(context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(plant)
+    executor.add_node(controller)
+    try:
+        assert spin_until(executor, lambda: plant.done and len(controller.states) >= samples,
+                          timeout_s=60.0), f'only {len(controller.measured)} samples arrived'
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        controller.destroy_node()
+
+    cfg = plant.config
+    ref_measured, ref_true, ref_states = offline_reference(cfg, samples)
+    stamps = np.array([s for s, _ in controller.measured])
+    assert stamps.size == samples
+    assert_allclose(stamps, [contracts.sample_stamp_ns(k, 800.0) for k in range(samples)],
+                    rtol=0, atol=0)
+    measured = np.array([v for _, v in controller.measured])
+    true = np.array([v for _, v in controller.true])
+    print(f'\n{plant.model.name}: max |node - direct| measured '
+          f'{np.max(np.abs(measured - ref_measured)):.3e}, true '
+          f'{np.max(np.abs(true - ref_true)):.3e}, peak |tip| {np.max(np.abs(true[:, 0])):.4f}')
+    assert_allclose(measured, ref_measured, rtol=0, atol=1e-12)
+    assert_allclose(true, ref_true, rtol=0, atol=1e-12)
+    state_values = np.array([v for _, _, v in controller.states])
+    names = controller.states[0][1]
+    order = plant.model.order
+    if plant.model.second_order is not None:
+        rows = [plant.model.state_names.index(n) for n in names]
+        rows += [r + order // 2 for r in rows]
+    else:
+        rows = [plant.model.state_names.index(n) for n in names]
+    assert_allclose(state_values, ref_states[:, rows], rtol=0, atol=1e-12)
+    assert plant.counters['lockstep_timeouts'] == 0
+    assert plant.counters['samples'] == samples
+    # The applied voltage never leaves the limits.
+    assert np.all(measured[:, 2] <= cfg.voltage_max_v) and np.all(measured[:, 2] >= -100.0)
+    modal = controller.modal[-1]
+    omega = np.asarray(modal.position)  # type: ignore[attr-defined]
+    assert_allclose(omega, plant.model.modal_parameters().natural_frequency, rtol=1e-12)
+
+
+def test_lockstep_timeout_holds_last_command(ros_context: object) -> None:
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='one_mode_2_110'), Parameter('lockstep_timeout_s', value=0.002),
+        Parameter('startup_wait_s', value=0.0), Parameter('duration_s', value=20 / 800.0)])
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(plant)
+    try:
+        assert spin_until(executor, lambda: plant.done, timeout_s=20.0)
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+    print(f'\ncounters without a controller: {plant.summary()}')
+    # Samples 0..20 are published; none is answered, so each one times out (the last too:
+    # the plant waits for the answer to its final sample before it stops).
+    assert plant.counters['samples'] == 21
+    assert plant.counters['lockstep_timeouts'] == 21
+
+
+@pytest.mark.parametrize('name, value, fragment', [
+    ('sample_rate_hz', -5.0, 'sample_rate_hz'),
+    ('submerged_length_m', 0.5, 'submerged_length_m'),
+    ('nodes', 2, 'nodes'),
+    ('model', 'preset_that_does_not_exist', 'model'),
+    ('mode', 'fastest', 'mode'),
+    ('release_shape', 'wobbly', 'release_shape'),
+])
+def test_bad_parameters_are_refused_by_name(ros_context: object, name: str, value: object,
+                                            fragment: str) -> None:
+    with pytest.raises((PlantConfigError, InvalidParameterValueException)) as info:
+        PlantNode(context=ros_context, parameter_overrides=[Parameter(name, value=value)])
+    print(f'\n{name}={value!r}: {info.value}')
+    assert fragment in str(info.value)
+
+
+def test_config_errors_name_the_parameter() -> None:
+    with pytest.raises(PlantConfigError, match="'voltage_min_v'"):
+        PlantConfig(voltage_min_v=300.0)
+    with pytest.raises(PlantConfigError, match="'patch_start_m'"):
+        PlantConfig(patch_start_m=0.2, patch_end_m=0.1)
+
+
+def test_runtime_change_validated(ros_context: object) -> None:
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='one_mode_2_110')])
+    try:
+        result = plant.set_parameters([Parameter('voltage_min_v', value=300.0)])[0]
+        assert not result.successful
+        assert 'voltage_min_v' in result.reason
+        assert plant.config.voltage_min_v == -100.0
+        result = plant.set_parameters([Parameter('voltage_max_v', value=120.0)])[0]
+        assert result.successful, result.reason
+        assert plant.simulation.actuator.voltage_max_v == 120.0
+        result = plant.set_parameters([Parameter('nodes', value=20)])[0]
+        assert not result.successful  # structural: read-only
+    finally:
+        plant.destroy_node()
+
+
+def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object) -> None:
+    samples = 400
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='galerkin'), Parameter('modes', value=2),
+        Parameter('mode', value='realtime'), Parameter('duration_s', value=(samples - 1) / 800.0)])
+    controller = LoopCloser(context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(plant)
+    executor.add_node(controller)
+    try:
+        assert spin_until(executor, lambda: plant.done, timeout_s=60.0)
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        controller.destroy_node()
+    measured = np.array([v for _, v in controller.measured])
+    stamps = np.array([s for s, _ in controller.measured])
+    assert_allclose(stamps, [contracts.sample_stamp_ns(k, 800.0) for k in range(samples)],
+                    rtol=0, atol=0)
+    # Whatever arrived in time, the trajectory is the model driven by the voltages the plant
+    # reports as applied (sample k+1 reports the voltage held over [t_k, t_(k+1))).
+    applied = np.append(measured[1:, 2], 0.0)
+    sim = PlantSimulation(plant.config)
+    reference, _ = sim.batch(applied)
+    print(f'\nrealtime: {plant.summary()}')
+    assert_allclose(measured, reference, rtol=0, atol=1e-12)
+    assert plant.counters['samples'] == samples
+    # The command answering sample k was applied unless that sample was a deadline miss.
+    answered = np.array([feedback_law(k, measured[k, 0]) for k in range(samples - 1)])
+    on_time = np.isclose(applied[:-1], answered, rtol=0, atol=1e-12)
+    assert samples - 1 - on_time.sum() <= plant.counters['deadline_misses']
