@@ -1,0 +1,151 @@
+"""Read a recorded run back and summarise it (no rclpy needed: rosbags only).
+
+:func:`load_run` turns an MCAP bag into arrays keyed by topic, aligned on header stamps.
+:func:`summarise_run` gives the numbers ``make demo`` prints: sample counts, gaps, tip
+statistics, the dominant frequency against the simulated model's omega_1, and the plant's
+counters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from beam_msgs_py import contracts
+import numpy as np
+from numpy.typing import NDArray
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+
+
+@dataclass
+class TopicSeries:
+    """One JointState topic as arrays.
+
+    Attributes
+    ----------
+    stamps_ns : ndarray of int64, shape (N,)
+        Header stamps [ns].
+    names : tuple of str
+        Channel names of the first message.
+    values : ndarray, shape (N, C)
+        ``position`` of each message.
+    """
+
+    stamps_ns: NDArray[np.int64]
+    names: tuple[str, ...]
+    values: NDArray[np.float64]
+
+
+@dataclass
+class RecordedRun:
+    """A bag read back."""
+
+    path: Path
+    series: dict[str, TopicSeries] = field(default_factory=dict)
+    modal: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None
+    diagnostics: list[dict[str, str]] = field(default_factory=list)
+    message_counts: dict[str, int] = field(default_factory=dict)
+
+
+def load_run(path: Path | str) -> RecordedRun:
+    """Read every JointState, modal and diagnostics topic of the bag at ``path``."""
+    run = RecordedRun(path=Path(path))
+    stamps: dict[str, list[int]] = {}
+    values: dict[str, list[list[float]]] = {}
+    names: dict[str, tuple[str, ...]] = {}
+    with AnyReader([run.path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for connection in reader.connections:
+            run.message_counts[connection.topic] = connection.msgcount
+        for connection, _, raw in reader.messages():
+            topic = connection.topic
+            if connection.msgtype == 'sensor_msgs/msg/JointState':
+                msg = reader.deserialize(raw, connection.msgtype)
+                if topic == contracts.TRUE_MODAL.name:
+                    _, omega, zeta, gain = contracts.decode_modal(msg)
+                    run.modal = (omega, zeta, gain)
+                    continue
+                stamps.setdefault(topic, []).append(contracts.stamp_to_ns(msg.header.stamp))
+                values.setdefault(topic, []).append(list(msg.position))
+                names.setdefault(topic, tuple(msg.name))
+            elif connection.msgtype == 'diagnostic_msgs/msg/DiagnosticArray':
+                msg = reader.deserialize(raw, connection.msgtype)
+                for status in msg.status:
+                    entry = {kv.key: kv.value for kv in status.values}
+                    entry['_name'] = status.name
+                    entry['_topic'] = topic
+                    run.diagnostics.append(entry)
+    for topic, topic_stamps in stamps.items():
+        order = np.argsort(np.asarray(topic_stamps, dtype=np.int64), kind='stable')
+        run.series[topic] = TopicSeries(
+            stamps_ns=np.asarray(topic_stamps, dtype=np.int64)[order],
+            names=names[topic],
+            values=np.asarray(values[topic], dtype=float)[order])
+    return run
+
+
+def dominant_frequency(signal: NDArray[np.float64], sample_rate_hz: float) -> float:
+    """Frequency of the largest spectral peak [rad/s], refined by parabolic interpolation."""
+    x = np.asarray(signal, dtype=float) - np.mean(signal)
+    if x.size < 8:
+        return float('nan')
+    window = np.hanning(x.size)
+    spectrum = np.abs(np.fft.rfft(x * window, n=8 * x.size))
+    peak = int(np.argmax(spectrum[1:])) + 1
+    if 1 <= peak < spectrum.size - 1:
+        a, b, c = np.log(spectrum[peak - 1:peak + 2] + 1e-300)
+        offset = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
+    else:
+        offset = 0.0
+    freq_hz = (peak + offset) * sample_rate_hz / (8 * x.size)
+    return float(2 * np.pi * freq_hz)
+
+
+def summarise_run(run: RecordedRun) -> dict[str, object]:
+    """Key numbers of a plant run."""
+    summary: dict[str, object] = {'bag': str(run.path)}
+    meas = run.series.get(contracts.MEASUREMENT.name)
+    cmd = run.series.get(contracts.COMMAND.name)
+    if meas is None or meas.stamps_ns.size < 2:
+        summary['error'] = 'no measurement samples recorded'
+        return summary
+    steps = np.diff(meas.stamps_ns)
+    period_ns = int(np.median(steps))
+    summary['measurement_samples'] = int(meas.stamps_ns.size)
+    summary['command_samples'] = int(cmd.stamps_ns.size) if cmd is not None else 0
+    summary['sample_rate_hz'] = 1e9 / period_ns
+    summary['sim_duration_s'] = float((meas.stamps_ns[-1] - meas.stamps_ns[0]) * 1e-9)
+    summary['missing_samples'] = int(np.sum(np.round(steps / period_ns) - 1))
+    summary['duplicate_stamps'] = int(np.sum(steps == 0))
+    if cmd is not None:
+        answered = np.isin(meas.stamps_ns, cmd.stamps_ns)
+        summary['unanswered_samples'] = int(np.sum(~answered))
+    tip = meas.values[:, meas.names.index('tip_displacement_m')]
+    summary['tip_initial_m'] = float(tip[0])
+    summary['tip_peak_m'] = float(np.max(np.abs(tip)))
+    summary['tip_rms_m'] = float(np.sqrt(np.mean(tip ** 2)))
+    half = tip.size // 2
+    summary['tip_rms_second_half_m'] = float(np.sqrt(np.mean(tip[half:] ** 2)))
+    summary['dominant_frequency_rad_s'] = dominant_frequency(tip, 1e9 / period_ns)
+    if run.modal is not None and run.modal[0].size:
+        summary['model_omega1_rad_s'] = float(run.modal[0][0])
+        summary['model_zeta1'] = float(run.modal[1][0])
+    plant_diag = [d for d in run.diagnostics if d.get('_name') == 'beam_plant']
+    if plant_diag:
+        last = plant_diag[-1]
+        for key in ('samples', 'lockstep_timeouts', 'deadline_misses', 'late_commands',
+                    'rejected_commands', 'clipped_commands', 'model', 'mode',
+                    'steps_per_second'):
+            if key in last:
+                summary[f'plant_{key}'] = last[key]
+    return summary
+
+
+def format_summary(summary: dict[str, object]) -> str:
+    """Aligned 'key  value' lines."""
+    width = max(len(k) for k in summary)
+    lines = []
+    for key, value in summary.items():
+        text = f'{value:.6g}' if isinstance(value, float) else str(value)
+        lines.append(f'  {key:<{width}}  {text}')
+    return '\n'.join(lines)

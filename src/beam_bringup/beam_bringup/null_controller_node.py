@@ -1,0 +1,65 @@
+"""Null controller: answers every measurement with a constant voltage, stamped t_k.
+
+It closes the plant's lockstep loop when no real controller runs (free-vibration runs,
+graph tests). ``voltage_v`` is the constant; 0 V gives the free response.
+
+Run: ``ros2 run beam_bringup null_controller`` or ``python -m beam_bringup.null_controller_node``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from beam_msgs_py import contracts
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+class NullControllerNode(Node):
+    """Replies to each sample on the measurement topic with ``voltage_v``."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('null_controller', **kwargs)
+        self.declare_parameter('voltage_v', 0.0, ParameterDescriptor(
+            description='Constant command [V]', floating_point_range=[
+                FloatingPointRange(from_value=-1e4, to_value=1e4, step=0.0)]))
+        self.replies = 0
+        self.rejected = 0
+        self._pub = self.create_publisher(
+            contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+        self.create_subscription(
+            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
+            contracts.MEASUREMENT.qos)
+
+    def on_measurement(self, msg: Any) -> None:
+        """Reply with the constant voltage, stamped with the sample's stamp."""
+        try:
+            stamp_ns, _ = contracts.MEASUREMENT.decode(msg)
+        except ValueError as error:
+            self.rejected += 1
+            self.get_logger().warning(f'sample rejected: {error}', throttle_duration_sec=1.0)
+            return
+        voltage = float(self.get_parameter('voltage_v').value)
+        self._pub.publish(contracts.COMMAND.encode(stamp_ns, [voltage]))
+        self.replies += 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run beam_bringup null_controller``."""
+    rclpy.init(args=args)
+    node = NullControllerNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

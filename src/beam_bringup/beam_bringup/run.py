@@ -1,0 +1,255 @@
+"""Scenario runner: starts a scenario's nodes as processes, records, stops, summarises.
+
+It stands in for ``ros2 launch`` + ``ros2 bag record`` where there is no ros2 CLI, and works
+the same on a full ROS 2 install. A scenario is a YAML file (see ``scenarios/``)::
+
+    name: plant_demo
+    primary: plant          # the run ends when this process exits
+    timeout_s: 300          # wall-clock limit
+    processes:
+      plant:
+        module: beam_plant.plant_node
+        parameters: {model: fd, nodes: 10, duration_s: 10.0}
+      controller:
+        module: beam_bringup.null_controller_node
+
+Each process runs as ``python -m <module> --ros-args --params-file <file>``. The runner
+records every contract topic to ``bags/<name>-<time>/`` (MCAP), shows progress in sim time,
+sends SIGINT to the other processes when the primary exits, checks every exit code, and
+prints the run summary read back from the bag.
+
+Usage: ``python -m beam_bringup.run plant_demo [--set plant.nodes=50] [--no-record]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from typing import Any, Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+import yaml
+
+from beam_bringup.analysis import format_summary, load_run, summarise_run
+from beam_bringup.recorder import RecorderNode
+
+SOURCE_SCENARIOS = Path(__file__).resolve().parent.parent / 'scenarios'
+
+
+def scenario_dirs() -> list[Path]:
+    """Where scenarios are looked up: the installed share folder, then the source tree."""
+    dirs = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        dirs.append(Path(get_package_share_directory('beam_bringup')) / 'scenarios')
+    except Exception:  # noqa: BLE001 - not installed through ament: use the source tree
+        pass
+    dirs.append(SOURCE_SCENARIOS)
+    return dirs
+
+
+def find_scenario(name_or_path: str) -> Path:
+    """A scenario file from a path or a bare name."""
+    candidate = Path(name_or_path)
+    if candidate.suffix in ('.yaml', '.yml') and candidate.is_file():
+        return candidate
+    for folder in scenario_dirs():
+        path = folder / f'{name_or_path}.yaml'
+        if path.is_file():
+            return path
+    known = sorted({p.stem for d in scenario_dirs() if d.is_dir() for p in d.glob('*.yaml')})
+    raise FileNotFoundError(f'no scenario {name_or_path!r}; known: {known}')
+
+
+def parse_value(text: str) -> Any:
+    """A --set value as YAML would read it (numbers, booleans, strings)."""
+    return yaml.safe_load(text)
+
+
+def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
+    """Read and check a scenario, applying ``process.param=value`` overrides."""
+    scenario = yaml.safe_load(path.read_text())
+    if not isinstance(scenario, dict) or not isinstance(scenario.get('processes'), dict):
+        raise ValueError(f'{path}: a scenario needs a "processes" mapping')
+    scenario.setdefault('name', path.stem)
+    scenario.setdefault('timeout_s', 600.0)
+    for name, proc in scenario['processes'].items():
+        if not isinstance(proc, dict) or 'module' not in proc:
+            raise ValueError(f'{path}: process {name!r} needs a "module"')
+        proc.setdefault('parameters', {})
+    primary = scenario.get('primary')
+    if primary not in scenario['processes']:
+        raise ValueError(f'{path}: "primary" must name one of {list(scenario["processes"])}')
+    for item in overrides:
+        key, sep, value = item.partition('=')
+        proc_name, dot, param = key.partition('.')
+        if not sep or not dot or proc_name not in scenario['processes']:
+            raise ValueError(f'--set {item!r}: expected <process>.<parameter>=<value> with a '
+                             f'process among {list(scenario["processes"])}')
+        scenario['processes'][proc_name]['parameters'][param] = parse_value(value)
+    return scenario
+
+
+def write_params_file(folder: Path, name: str, parameters: dict[str, Any]) -> Path:
+    """A ROS 2 parameters file applying to the process's nodes."""
+    path = folder / f'{name}.params.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': parameters}}))
+    return path
+
+
+class RunRecorder:
+    """The recorder node spun in a thread of the runner, on its own context."""
+
+    def __init__(self, output: Path) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = RecorderNode(output=str(output), context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def sim_time_s(self) -> float | None:
+        """Latest /clock seen [s]."""
+        clock = self.node._clock_ns
+        return None if clock is None else clock * 1e-9
+
+    def close(self, drain_s: float = 0.5) -> None:
+        """Let in-flight messages arrive, then close the bag and the context."""
+        time.sleep(drain_s)
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+
+def stop_process(proc: subprocess.Popen[bytes], grace_s: float = 10.0) -> int:
+    """SIGINT, then SIGTERM, then SIGKILL; returns the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            try:
+                return proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                return proc.wait()
+    return int(proc.returncode)
+
+
+def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = True,
+                 quiet: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Run a loaded scenario; returns the summary (with 'exit_codes' and 'ok')."""
+    name = scenario['name']
+    primary = scenario['primary']
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    recorder = None
+    if record:
+        output = output or Path('bags') / f'{name}-{stamp}'
+        recorder = RunRecorder(output)
+        work = output
+    else:
+        work = Path(tempfile.mkdtemp(prefix=f'{name}-'))
+    logs = work / 'logs'
+    logs.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    log_files = {}
+    started = time.monotonic()
+    duration = scenario['processes'][primary]['parameters'].get('duration_s')
+    codes: dict[str, int] = {}
+    timed_out = False
+    try:
+        for proc_name, spec in scenario['processes'].items():
+            params = write_params_file(logs, proc_name, spec['parameters'])
+            cmd = [sys.executable, '-m', spec['module'], '--ros-args', '--params-file',
+                   str(params)]
+            log_files[proc_name] = open(logs / f'{proc_name}.log', 'wb')
+            out = log_files[proc_name] if quiet else None
+            procs[proc_name] = subprocess.Popen(
+                cmd, env=env, stdout=out, stderr=subprocess.STDOUT if quiet else None,
+                stdin=subprocess.DEVNULL)
+        last_report = 0.0
+        while procs[primary].poll() is None:
+            now = time.monotonic() - started
+            if now > float(scenario['timeout_s']):
+                timed_out = True
+                break
+            if any(p.poll() is not None for n, p in procs.items() if n != primary):
+                break
+            if progress and recorder is not None and now - last_report >= 1.0:
+                last_report = now
+                sim = recorder.sim_time_s()
+                total = f' / {float(duration):g}' if duration else ''
+                shown = 'waiting for the first sample' if sim is None else f'{sim:.2f}{total} s'
+                sys.stderr.write(f'[run {name}] wall {now:6.1f} s  sim {shown}\n')
+            time.sleep(0.05)
+    finally:
+        for proc_name in [primary] + [n for n in procs if n != primary]:
+            if proc_name in procs:
+                codes[proc_name] = stop_process(procs[proc_name])
+        for handle in log_files.values():
+            handle.close()
+        wall = time.monotonic() - started
+        if recorder is not None:
+            recorder.close()
+    summary: dict[str, Any] = {'scenario': name}
+    if recorder is not None:
+        summary.update(summarise_run(load_run(work)))
+        samples = summary.get('measurement_samples', 0)
+        summary['wall_time_s'] = wall
+        summary['steps_per_second'] = float(samples) / wall if wall > 0 else float('nan')
+    summary['exit_codes'] = codes
+    summary['timed_out'] = timed_out
+    summary['ok'] = (not timed_out) and all(c == 0 for c in codes.values())
+    summary['logs'] = str(logs)
+    (work / 'summary.json').write_text(json.dumps(summary, indent=2, default=str))
+    return summary
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line of the runner."""
+    parser = argparse.ArgumentParser(
+        prog='beam_bringup.run', description='Run a beam scenario and summarise it.')
+    parser.add_argument('scenario', help='scenario name (scenarios/<name>.yaml) or YAML path')
+    parser.add_argument('--set', action='append', default=[], metavar='PROC.PARAM=VALUE',
+                        help='override a parameter, e.g. --set plant.nodes=50')
+    parser.add_argument('--output', type=Path, help='bag folder to create')
+    parser.add_argument('--no-record', action='store_true', help='do not record a bag')
+    parser.add_argument('--timeout', type=float, help='wall-clock limit [s]')
+    parser.add_argument('--quiet', action='store_true', help='node logs to files only')
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(find_scenario(args.scenario), args.set)
+    except (FileNotFoundError, ValueError, yaml.YAMLError) as error:
+        sys.stderr.write(f'run: {error}\n')
+        return 2
+    if args.timeout is not None:
+        scenario['timeout_s'] = args.timeout
+    sys.stdout.write(f'scenario {scenario["name"]}: {scenario.get("description", "")}\n')
+    summary = run_scenario(scenario, args.output, record=not args.no_record, quiet=args.quiet)
+    sys.stdout.write(format_summary(summary) + '\n')
+    return 0 if summary['ok'] else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

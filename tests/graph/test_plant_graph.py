@@ -1,0 +1,104 @@
+"""Multi-process graph: the plant and a loop-closing controller as separate processes."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from beam_bringup.analysis import load_run, summarise_run
+from beam_msgs_py import contracts
+from conftest import spin_until
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+pytestmark = pytest.mark.graph
+REPO = Path(__file__).resolve().parents[2]
+
+
+def start(module: str, *ros_args: str) -> subprocess.Popen[bytes]:
+    """``python -m module --ros-args ...`` with output captured."""
+    return subprocess.Popen(
+        [sys.executable, '-m', module, '--ros-args', *ros_args],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        env=dict(os.environ, PYTHONUNBUFFERED='1'))
+
+
+class Watcher(Node):
+    """Collects measurement and command stamps from the other processes."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('graph_watcher', **kwargs)
+        self.samples: list[int] = []
+        self.commands: list[int] = []
+        self.create_subscription(
+            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
+            lambda m: self.samples.append(contracts.MEASUREMENT.decode(m)[0]),
+            contracts.MEASUREMENT.qos)
+        self.create_subscription(
+            contracts.COMMAND.msg_type, contracts.COMMAND.name,
+            lambda m: self.commands.append(contracts.COMMAND.decode(m)[0]),
+            contracts.COMMAND.qos)
+
+
+def test_plant_and_controller_processes_exit_cleanly_on_sigint(ros_context: object) -> None:
+    watcher = Watcher(context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(watcher)
+    controller = start('beam_bringup.null_controller_node', '-p', 'voltage_v:=5.0')
+    plant = start('beam_plant.plant_node', '-p', 'model:=fd', '-p', 'nodes:=10', '-p',
+                  'mode:=lockstep', '-r', '__node:=beam_plant_under_test')
+    try:
+        ok = spin_until(executor, lambda: len(watcher.samples) >= 400, timeout_s=60.0)
+        assert ok, f'only {len(watcher.samples)} samples seen'
+        for proc in (plant, controller):
+            assert proc.poll() is None, proc.stdout.read().decode()  # type: ignore[union-attr]
+        # The -r remap renamed the plant node.
+        assert 'beam_plant_under_test' in watcher.get_node_names()
+        started = time.monotonic()
+        for proc in (plant, controller):
+            proc.send_signal(signal.SIGINT)
+        codes = [proc.wait(timeout=20.0) for proc in (plant, controller)]
+        print(f'\nexit codes {codes} after {time.monotonic() - started:.2f} s; '
+              f'{len(watcher.samples)} samples, {len(watcher.commands)} commands seen')
+        assert codes == [0, 0], [p.stdout.read().decode() for p in (plant, controller)]
+    finally:
+        for proc in (plant, controller):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        executor.shutdown()
+        watcher.destroy_node()
+    samples = np.array(watcher.samples)
+    steps = np.diff(samples)
+    # Samples follow t_k = k / 800 s without a gap, and commands answer them.
+    assert np.all(steps == contracts.sample_stamp_ns(1, 800.0))
+    answered = np.isin(samples[:-2], np.array(watcher.commands))
+    assert answered.mean() > 0.99
+
+
+def test_runner_records_and_summarises_the_demo(tmp_path: Path) -> None:
+    out = tmp_path / 'demo-bag'
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', 'plant_demo', '--set', 'plant.duration_s=2.0',
+         '--output', str(out), '--quiet'],
+        capture_output=True, text=True, timeout=240, cwd=REPO, stdin=subprocess.DEVNULL)
+    print(result.stdout[-3000:])
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['exit_codes'] == {'plant': 0, 'controller': 0}
+    assert summary['measurement_samples'] == 1601
+    assert summary['missing_samples'] == 0
+    assert summary['unanswered_samples'] == 0
+    assert summary['plant_lockstep_timeouts'] == '0'
+    assert (out / 'metadata.yaml').is_file()
+    # The bag reads back with rosbags and the free vibration rings near omega_1.
+    again = summarise_run(load_run(out))
+    assert again['measurement_samples'] == 1601
+    assert abs(again['dominant_frequency_rad_s'] / again['model_omega1_rad_s'] - 1) < 0.02

@@ -1,0 +1,31 @@
+"""The README's generated sections match the code."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from beam_plant.plant_node import markdown_parameter_table, PARAMETERS
+
+README = Path(__file__).resolve().parents[1] / 'README.md'
+
+
+def section(name: str) -> str:
+    text = README.read_text()
+    begin, end = f'<!-- {name}:begin -->', f'<!-- {name}:end -->'
+    assert begin in text and end in text, f'README lacks the {name} markers'
+    return text.split(begin, 1)[1].split(end, 1)[0].strip()
+
+
+def test_plant_parameter_table_matches_the_node() -> None:
+    assert section('plant-parameters') == markdown_parameter_table(), (
+        'README plant parameter table is stale: paste beam_plant.plant_node.'
+        'markdown_parameter_table()')
+    for name in PARAMETERS:
+        assert f'`{name}`' in section('plant-parameters')
+
+
+def test_readme_names_the_two_commands_and_every_executable() -> None:
+    text = README.read_text()
+    for needle in ('make demo', 'make test', 'ros2 run beam_plant plant',
+                   'python -m beam_plant.plant_node', 'null_controller', 'colcon build'):
+        assert needle in text
