@@ -98,6 +98,7 @@ def test_runner_records_and_summarises_the_demo(tmp_path: Path) -> None:
     assert summary['unanswered_samples'] == 0
     assert summary['plant_lockstep_timeouts'] == '0'
     assert (out / 'metadata.yaml').is_file()
+    assert (out / 'run.png').stat().st_size > 10_000
     # The bag reads back with rosbags and the free vibration rings near omega_1.
     again = summarise_run(load_run(out))
     assert again['measurement_samples'] == 1601

@@ -184,17 +184,20 @@ def test_runtime_change_validated(ros_context: object) -> None:
         plant.destroy_node()
 
 
-def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object) -> None:
+@pytest.mark.parametrize('scheduler', ['deadline', 'timer'])
+def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object,
+                                                          scheduler: str) -> None:
     samples = 400
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('model', value='galerkin'), Parameter('modes', value=2),
-        Parameter('mode', value='realtime'), Parameter('duration_s', value=(samples - 1) / 800.0)])
+        Parameter('mode', value='realtime'), Parameter('realtime_scheduler', value=scheduler),
+        Parameter('duration_s', value=(samples - 1) / 800.0)])
     controller = LoopCloser(context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(plant)
     executor.add_node(controller)
     try:
-        assert spin_until(executor, lambda: plant.done, timeout_s=60.0)
+        assert plant.run(executor, timeout_s=60.0)
         for _ in range(20):
             executor.spin_once(timeout_sec=0.01)
     finally:
@@ -203,6 +206,7 @@ def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object) -
         controller.destroy_node()
     measured = np.array([v for _, v in controller.measured])
     stamps = np.array([s for s, _ in controller.measured])
+    assert stamps.size == samples, f'{stamps.size} samples received; {plant.summary()}'
     assert_allclose(stamps, [contracts.sample_stamp_ns(k, 800.0) for k in range(samples)],
                     rtol=0, atol=0)
     # Whatever arrived in time, the trajectory is the model driven by the voltages the plant
@@ -214,6 +218,8 @@ def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object) -
     assert_allclose(measured, reference, rtol=0, atol=1e-12)
     assert plant.counters['samples'] == samples
     # The command answering sample k was applied unless that sample was a deadline miss.
-    answered = np.array([feedback_law(k, measured[k, 0]) for k in range(samples - 1)])
+    answered = np.clip([feedback_law(k, measured[k, 0]) for k in range(samples - 1)],
+                       plant.config.voltage_min_v, plant.config.voltage_max_v)
     on_time = np.isclose(applied[:-1], answered, rtol=0, atol=1e-12)
-    assert samples - 1 - on_time.sum() <= plant.counters['deadline_misses']
+    assert samples - 1 - on_time.sum() <= plant.counters['deadline_misses'], (
+        f'{samples - 1 - on_time.sum()} samples not answered on time; {plant.summary()}')

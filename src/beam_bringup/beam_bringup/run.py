@@ -42,6 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from beam_bringup.analysis import format_summary, load_run, summarise_run
+from beam_bringup.plots import plot_run
 from beam_bringup.recorder import RecorderNode
 
 SOURCE_SCENARIOS = Path(__file__).resolve().parent.parent / 'scenarios'
@@ -97,7 +98,14 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
         if not sep or not dot or proc_name not in scenario['processes']:
             raise ValueError(f'--set {item!r}: expected <process>.<parameter>=<value> with a '
                              f'process among {list(scenario["processes"])}')
-        scenario['processes'][proc_name]['parameters'][param] = parse_value(value)
+        params = scenario['processes'][proc_name]['parameters']
+        parsed = parse_value(value)
+        # ROS parameters are typed: 3 for a double parameter would be refused, so follow
+        # the type the scenario already gives.
+        if isinstance(params.get(param), float) and isinstance(parsed, int) and not isinstance(
+                parsed, bool):
+            parsed = float(parsed)
+        params[param] = parsed
     return scenario
 
 
@@ -214,7 +222,10 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
             recorder.close()
     summary: dict[str, Any] = {'scenario': name}
     if recorder is not None:
-        summary.update(summarise_run(load_run(work)))
+        recorded = load_run(work)
+        summary.update(summarise_run(recorded))
+        if 'error' not in summary:
+            summary['figure'] = str(plot_run(recorded, work / 'run.png'))
         samples = summary.get('measurement_samples', 0)
         summary['wall_time_s'] = wall
         summary['steps_per_second'] = float(samples) / wall if wall > 0 else float('nan')

@@ -40,6 +40,7 @@ from beam_plant.presets import PRESETS
 from beam_plant.sensors import ActuatorChain, SensorChain
 
 MODES = ('lockstep', 'realtime')
+SCHEDULERS = ('deadline', 'timer')
 LENGTH_M = 0.36
 
 # Settings that may change while running; all others are structural (read-only).
@@ -98,6 +99,9 @@ PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'voltage_min_v': (-100.0, _float('Lower piezo voltage limit [V]', -1e4, 1e4, False)),
     'voltage_max_v': (250.0, _float('Upper piezo voltage limit [V]', -1e4, 1e4, False)),
     'mode': ('lockstep', _text("Scheduling: 'lockstep' or 'realtime'")),
+    'realtime_scheduler': ('deadline', _text(
+        "Realtime only: 'deadline' (sleep until each sample time, spin for the reply in "
+        "between; needs PlantNode.run) or 'timer' (an rclpy steady-clock timer)")),
     'lockstep_timeout_s': (0.5, _float(
         'Lockstep: wall time to wait for a command before holding the last one [s]',
         1e-4, 3600.0, False)),
@@ -139,6 +143,7 @@ class PlantNode(Node):
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
         self._check_choice('mode', MODES)
+        self._check_choice('realtime_scheduler', SCHEDULERS)
         try:
             self.config = PlantConfig(**{
                 f.name: self.get_parameter(f.name).value for f in fields(PlantConfig)})
@@ -157,13 +162,15 @@ class PlantNode(Node):
 
         self.counters = {
             'samples': 0, 'lockstep_timeouts': 0, 'deadline_misses': 0, 'late_commands': 0,
-            'rejected_commands': 0, 'clipped_commands': 0}
+            'rejected_commands': 0, 'clipped_commands': 0, 'overruns': 0}
         self.done = False
         self._command_v = 0.0
         self._command_stamp_ns = -1
         self._waiting_for_start = True
         self._start_wall = time.monotonic()
         self._first_sample_wall: float | None = None
+        self._next_tick: float | None = None
+        self._tick_timer = None
         self._diag_every = max(1, int(round(
             float(self.get_parameter('diagnostics_period_s').value)
             * self.config.sample_rate_hz)))
@@ -196,7 +203,6 @@ class PlantNode(Node):
             self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
         else:
             self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
-            self._tick_timer = None
         modal = self.model.modal_parameters()
         self.get_logger().info(
             f'{self.model.name} ({self.model.order} states) built in {self.build_time_s:.3f} s; '
@@ -286,8 +292,10 @@ class PlantNode(Node):
                 f'{contracts.COMMAND.name} after {limit:g} s; starting, holding 0 V')
         self._publish_sample()
         if self.mode == 'realtime':
-            self._tick_timer = self.create_timer(
-                self.config.sample_period_s, self.on_realtime_tick, clock=self._steady)
+            self._next_tick = time.monotonic() + self.config.sample_period_s
+            if self.get_parameter('realtime_scheduler').value == 'timer':
+                self._tick_timer = self.create_timer(
+                    self.config.sample_period_s, self.on_realtime_tick, clock=self._steady)
 
     def on_command(self, msg: Any) -> None:
         """Store (realtime) or apply (lockstep) a command."""
@@ -321,6 +329,35 @@ class PlantNode(Node):
             return
         self.counters['lockstep_timeouts'] += 1
         self._advance()
+
+    def run(self, executor: Any, timeout_s: float | None = None) -> bool:
+        """Spin ``executor`` until the run is done (or ``timeout_s`` of wall time passes).
+
+        In realtime mode with the deadline scheduler this is the loop that keeps time: it
+        steps the model at each sample time and, in between, spins the executor only until
+        the reply arrives or the next sample is due (the structure that missed fewest
+        deadlines in perf-notes.md). Returns True when the run finished.
+        """
+        deadline_loop = (self.mode == 'realtime'
+                         and self.get_parameter('realtime_scheduler').value == 'deadline')
+        limit = None if timeout_s is None else time.monotonic() + timeout_s
+        while self.context.ok() and not self.done:
+            now = time.monotonic()
+            if limit is not None and now > limit:
+                return False
+            if not deadline_loop or self._next_tick is None:
+                executor.spin_once(timeout_sec=0.05)
+                continue
+            if now >= self._next_tick:
+                self.on_realtime_tick()
+                self._next_tick += self.config.sample_period_s
+                if now - self._next_tick > self.config.sample_period_s:
+                    # More than a period behind: keep the sample clock, restart the schedule.
+                    self.counters['overruns'] += 1
+                    self._next_tick = now + self.config.sample_period_s
+                continue
+            executor.spin_once(timeout_sec=self._next_tick - now)
+        return self.done
 
     def on_realtime_tick(self) -> None:
         """Step with the latest command; count a miss if it does not answer sample k."""
@@ -409,13 +446,13 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         try:
             node = PlantNode()
-        except (PlantConfigError, rclpy.exceptions.InvalidParameterValueException) as error:
+        except (PlantConfigError, rclpy.exceptions.InvalidParameterValueException,
+                rclpy.exceptions.InvalidParameterTypeException) as error:
             sys.stderr.write(f'plant: invalid configuration: {error}\n')
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
+        node.run(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
