@@ -19,6 +19,11 @@ setup(
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'differentiator = beam_estimation.differentiator_node:main',
+            'one_mode_estimator = beam_estimation.one_mode_node:main',
+            'multi_mode_estimator = beam_estimation.multi_mode_node:main',
+            'unknown_dynamics_estimator = beam_estimation.unknown_dynamics_node:main',
+        ],
     },
 )

@@ -312,53 +312,80 @@ PLANT_DIAGNOSTICS = TopicContract(
     description=('Plant counters: samples, lockstep timeouts, late, rejected and clipped '
                  'commands'),
 )
-STATE_ESTIMATE = TopicContract(
-    name='/beam/estimation/states',
+DIFFERENTIATOR_STATES = TopicContract(
+    name='/beam/estimation/differentiator/states',
     msg_type=JointState,
     qos=SAMPLE_QOS,
     qos_name='SAMPLE_QOS',
-    description='Estimated states answering sample k (x1_hat [m], x2_hat [m/s], ...)',
-    status='planned',
+    description='Levant differentiator of the measured tip, answering sample k',
+    channels=(
+        Channel('x1_hat_m', 'm', 'tip displacement estimate'),
+        Channel('x2_hat_m_per_s', 'm/s', 'tip velocity estimate'),
+    ),
 )
-PARAMETER_ESTIMATE = TopicContract(
-    name='/beam/estimation/parameters',
+ONE_MODE_STATES = TopicContract(
+    name='/beam/estimation/one_mode/states',
     msg_type=JointState,
     qos=SAMPLE_QOS,
     qos_name='SAMPLE_QOS',
-    description='Estimated parameter vector Theta_hat answering sample k',
-    status='planned',
+    description=('One-mode chain: modal states x1 = eta1 [m], x2 = eta1_dot [m/s] '
+                 '(tip = -2 eta1), answering sample k'),
+    channels=(
+        Channel('x1_hat_m', 'm', 'modal displacement estimate'),
+        Channel('x2_hat_m_per_s', 'm/s', 'modal velocity estimate'),
+    ),
 )
-MODAL_ESTIMATE = TopicContract(
-    name='/beam/estimation/modal_parameters',
+ONE_MODE_PARAMETERS = TopicContract(
+    name='/beam/estimation/one_mode/parameters',
     msg_type=JointState,
     qos=SAMPLE_QOS,
     qos_name='SAMPLE_QOS',
-    description='Estimated omega_i (position), zeta_i (velocity), b_bar_i (effort)',
-    status='planned',
+    description='One-mode estimate (3.5)-(3.9) answering sample k',
+    channels=(
+        Channel('theta1_per_s', '1/s', 'damping Theta1 = 2 zeta omega'),
+        Channel('theta2_per_s2', '1/s^2', 'stiffness Theta2 = omega^2'),
+        Channel('excitation', '-', 'lambda_min(M), the persistent-excitation level'),
+        Channel('frozen', '-', '1 while adaptation is frozen (warm-up or low excitation)'),
+    ),
 )
-EXCITATION_LEVEL = TopicContract(
-    name='/beam/estimation/excitation',
+ONE_MODE_MODAL = TopicContract(
+    name='/beam/estimation/one_mode/modal_parameters',
     msg_type=JointState,
     qos=SAMPLE_QOS,
     qos_name='SAMPLE_QOS',
-    description='Persistent-excitation monitor: lambda_min(P) and adaptation state',
-    status='planned',
+    description='omega (position), zeta (velocity), b11 (effort, known) of the one-mode estimate',
+)
+MULTI_MODE_PARAMETERS = TopicContract(
+    name='/beam/estimation/multi_mode/parameters',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description=('Multi-mode Theta_hat (4.8) per method (names <method>/a3 ... /b0) and '
+                 'lambda_min(P) (<method>/excitation), answering sample k'),
+)
+MULTI_MODE_MODAL = TopicContract(
+    name='/beam/estimation/multi_mode/modal_parameters',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description=('omega_i (position), zeta_i (velocity), b_bar_i (effort) per method, '
+                 'names <method>/mode<i>'),
 )
 DISTURBANCE_ESTIMATE = TopicContract(
-    name='/beam/estimation/disturbance',
+    name='/beam/estimation/unknown_dynamics/disturbance',
     msg_type=JointState,
     qos=SAMPLE_QOS,
     qos_name='SAMPLE_QOS',
-    description='Unknown-dynamics estimate F_w_hat [m/s^2] answering sample k',
-    status='planned',
+    description=('Unknown-dynamics estimate F_w_hat [m/s^2] of (5.3) answering sample k '
+                 '(ESO: also its state estimates)'),
 )
 ESTIMATION_DIAGNOSTICS = TopicContract(
     name='/beam/estimation/diagnostics',
     msg_type=DiagnosticArray,
     qos=DIAGNOSTICS_QOS,
     qos_name='DIAGNOSTICS_QOS',
-    description='Estimator counters: rejected samples, gaps, frozen adaptation',
-    status='planned',
+    description=('Estimator counters: accepted, non-finite and out-of-order samples, bridged '
+                 'gaps, restarts, refused updates'),
 )
 CONTROL_DIAGNOSTICS = TopicContract(
     name='/beam/control/diagnostics',
@@ -371,8 +398,9 @@ CONTROL_DIAGNOSTICS = TopicContract(
 
 TOPICS: tuple[TopicContract, ...] = (
     MEASUREMENT, COMMAND, TRUE_OUTPUT, TRUE_STATE, TRUE_MODAL, CLOCK, PLANT_DIAGNOSTICS,
-    STATE_ESTIMATE, PARAMETER_ESTIMATE, MODAL_ESTIMATE, EXCITATION_LEVEL,
-    DISTURBANCE_ESTIMATE, ESTIMATION_DIAGNOSTICS, CONTROL_DIAGNOSTICS,
+    DIFFERENTIATOR_STATES, ONE_MODE_STATES, ONE_MODE_PARAMETERS, ONE_MODE_MODAL,
+    MULTI_MODE_PARAMETERS, MULTI_MODE_MODAL, DISTURBANCE_ESTIMATE, ESTIMATION_DIAGNOSTICS,
+    CONTROL_DIAGNOSTICS,
 )
 
 

@@ -1,0 +1,84 @@
+"""Measured tip in, unknown-dynamics estimate out: scaling, velocity, estimator.
+
+:class:`UnknownDynamicsChain` is what the ``unknown_dynamics_estimator`` node runs and what
+offline replay reuses: the tip y [m] is divided by the output gain (W1(L) = -2) to give the
+modal displacement x1 of (5.3), x2 comes from a :class:`~beam_estimation.velocity.
+VelocitySource`, and one of USDE, ESO or RBFNN estimates F_w.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from beam_estimation.unknown_dynamics import (
+    ExtendedStateObserver,
+    NominalModel,
+    RBFNetworkEstimator,
+    USDE,
+)
+from beam_estimation.velocity import VelocitySource
+
+METHODS = ('usde', 'eso', 'rbfnn')
+
+
+def make_unknown_dynamics_estimator(method: str, sample_period_s: float, model: NominalModel,
+                                    settings: dict[str, Any]) -> Any:
+    """USDE, ESO or RBFNN with the given settings (keyword arguments of the class)."""
+    if method == 'usde':
+        return USDE(sample_period_s, model, **settings)
+    if method == 'eso':
+        return ExtendedStateObserver(sample_period_s, model, **settings)
+    if method == 'rbfnn':
+        return RBFNetworkEstimator(sample_period_s, model, **settings)
+    raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
+
+
+class UnknownDynamicsChain:
+    """y [m], u [V] -> [x1 [m], x2 [m/s], estimator outputs...] per sample.
+
+    Parameters
+    ----------
+    estimator : USDE, ExtendedStateObserver or RBFNetworkEstimator
+    velocity : VelocitySource
+    output_gain : float
+        Tip displacement per modal displacement [-]; x1 = y / output_gain.
+    """
+
+    def __init__(self, estimator: Any, velocity: VelocitySource,
+                 output_gain: float = -2.0) -> None:
+        if not (math.isfinite(output_gain) and output_gain != 0.0):
+            raise ValueError(f'output_gain must be finite and non-zero, got {output_gain}')
+        self.estimator = estimator
+        self.velocity = velocity
+        self.output_gain = float(output_gain)
+        self.channel_names: tuple[str, ...] = (
+            ('x1_m', 'x2_m_per_s') + tuple(estimator.channel_names))
+        self.rejected_updates = 0
+        self._last = np.zeros(len(self.channel_names))
+
+    def reset(self, keep_parameters: bool = False) -> None:
+        """Restart the velocity source and the estimator's filters."""
+        self.velocity.reset()
+        self.estimator.reset(keep_parameters=keep_parameters)
+        self._last = np.zeros(len(self.channel_names))
+
+    def step(self, y_tip_m: float, u: float) -> NDArray[np.float64]:
+        """One sample; a non-finite y or u is refused and the previous output returned."""
+        if not (math.isfinite(y_tip_m) and math.isfinite(u)):
+            self.rejected_updates += 1
+            return self._last
+        x1, x2 = self.velocity.step(y_tip_m / self.output_gain)
+        outputs = self.estimator.step(x1, x2, u)
+        self._last = np.concatenate([[x1, x2], outputs])
+        return self._last
+
+    def batch(self, y_tip_m: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
+        """``step`` over arrays: (N, len(channel_names))."""
+        ys, us = np.broadcast_arrays(np.asarray(y_tip_m, dtype=float),
+                                     np.asarray(u, dtype=float))
+        return np.array([self.step(a, b) for a, b in zip(ys.tolist(), us.tolist())]
+                        ).reshape(-1, len(self.channel_names))

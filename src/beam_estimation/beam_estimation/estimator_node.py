@@ -1,0 +1,283 @@
+"""Common plumbing of the estimator nodes: subscriptions, admission, publication.
+
+An estimator node subscribes to the plant measurement and command topics, passes every
+sample through a :class:`~beam_estimation.sample_gate.SampleGate` (NaN/Inf and stamps that
+do not advance are rejected and counted; gaps are bridged or restart the filters), feeds the
+algorithm, and publishes its outputs stamped with the stamp of the sample they answer.
+Nothing non-finite is ever published.
+
+The algorithm is built once the sample period is known: from ``sample_rate_hz`` when it is
+set, otherwise from the first two stamps of the stream (the first sample waits for the
+second). The input u of sample k is the voltage held over [t_(k-1), t_k): by default the
+``applied_voltage_v`` channel of the measurement (the monitored amplifier output on the
+bench); with ``input_source = command`` it is the last command stamped before t_k.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, Callable
+
+from beam_msgs_py import contracts
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from beam_estimation.sample_gate import SampleGate
+
+INPUT_SOURCES = ('measurement', 'command')
+
+
+def float_descriptor(description: str, low: float, high: float, read_only: bool = False
+                     ) -> ParameterDescriptor:
+    """A double parameter with a range."""
+    return ParameterDescriptor(
+        description=description, read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)])
+
+
+def int_descriptor(description: str, low: int, high: int, read_only: bool = False
+                   ) -> ParameterDescriptor:
+    """An integer parameter with a range."""
+    return ParameterDescriptor(
+        description=description, read_only=read_only,
+        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)])
+
+
+def text_descriptor(description: str, read_only: bool = False) -> ParameterDescriptor:
+    """A string (or other untyped-range) parameter."""
+    return ParameterDescriptor(description=description, read_only=read_only)
+
+
+COMMON_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    'sample_rate_hz': (0.0, float_descriptor(
+        'Sample rate f_s [Hz]; 0 = take the period from the stamps of the stream', 0.0, 1e6,
+        read_only=True)),
+    'max_gap_samples': (10, int_descriptor(
+        'Longest data gap [samples] bridged by holding the last sample; longer gaps '
+        'restart the filters and keep the parameter estimates', 0, 100000)),
+    'input_source': ('measurement', text_descriptor(
+        "Input u: 'measurement' (applied_voltage_v of each sample) or 'command' (last "
+        'command stamped before the sample)', read_only=True)),
+    'diagnostics_period_s': (1.0, float_descriptor(
+        'Sample time between diagnostics messages [s]', 1e-3, 1e6)),
+}
+
+
+class EstimatorNode(Node, ABC):
+    """Base class; subclasses set the algorithm up and publish its outputs.
+
+    Subclasses implement :meth:`make_algorithm` (called with the sample period [s]) and
+    :meth:`publish_outputs`, and may declare more parameters in ``extra_parameters``:
+    ``{name: (default, descriptor)}``. Parameters whose descriptor is not read-only can change
+    at runtime: :meth:`make_algorithm` is tried with the new values first, and a ValueError
+    it raises rejects the change with its message; an accepted change rebuilds the algorithm
+    (see :meth:`rebuild`).
+    """
+
+    diagnostics_name = 'beam_estimation'
+
+    def __init__(self, node_name: str,
+                 extra_parameters: dict[str, tuple[Any, ParameterDescriptor]],
+                 **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._parameter_specs = dict(COMMON_PARAMETERS, **extra_parameters)
+        for name, (default, descriptor) in self._parameter_specs.items():
+            self.declare_parameter(name, default, descriptor)
+        self.input_source = str(self.get_parameter('input_source').value)
+        if self.input_source not in INPUT_SOURCES:
+            raise ValueError(f"parameter 'input_source': choose one of {list(INPUT_SOURCES)}, "
+                             f'got {self.input_source!r}')
+        rate = float(self.get_parameter('sample_rate_hz').value)
+        period_ns = int(round(1e9 / rate)) if rate > 0.0 else None
+        self.gate = SampleGate(sample_period_ns=period_ns,
+                               max_gap_samples=int(self.get_parameter('max_gap_samples').value))
+        self.algorithm: Any = None
+        self.counters = {'published': 0, 'non_finite_outputs': 0, 'rebuilds': 0}
+        self._pending: tuple[int, float, float] | None = None
+        self._last: tuple[float, float] | None = None
+        self._commands: list[tuple[int, float]] = []
+        self._samples_since_diag = 0
+        self._values = self.parameter_values()
+        if period_ns is not None:
+            self.algorithm = self.make_algorithm(period_ns * 1e-9, self._values)
+        self.create_subscription(
+            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
+            contracts.MEASUREMENT.qos)
+        self.create_subscription(
+            contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
+            contracts.COMMAND.qos)
+        self._pub_diag = self.create_publisher(
+            contracts.ESTIMATION_DIAGNOSTICS.msg_type, contracts.ESTIMATION_DIAGNOSTICS.name,
+            contracts.ESTIMATION_DIAGNOSTICS.qos)
+        self.add_on_set_parameters_callback(self.on_validate_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+
+    # -- to implement ----------------------------------------------------------------------
+    @abstractmethod
+    def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
+        """Build the algorithm; raise ValueError (naming the parameter) on bad values."""
+
+    def step_algorithm(self, y: float, u: float) -> Any:
+        """One sample through the algorithm; returns what :meth:`publish_outputs` needs."""
+        return self.algorithm.step(y, u)
+
+    @abstractmethod
+    def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
+        """Publish one sample's outputs (all finite; checked by the caller)."""
+
+    def rebuild(self, values: dict[str, Any]) -> None:
+        """Apply accepted runtime parameters. The default rebuilds the algorithm, which
+        restarts it; subclasses carry estimates over where the algorithm allows it."""
+        if self.gate.sample_period_s is not None:
+            self.algorithm = self.make_algorithm(self.gate.sample_period_s, values)
+            self.counters['rebuilds'] += 1
+
+    # -- parameters ------------------------------------------------------------------------
+    def parameter_values(self) -> dict[str, Any]:
+        """Current values of every declared parameter."""
+        return {name: self.get_parameter(name).value for name in self._parameter_specs}
+
+    def on_validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Try the new values on a fresh algorithm; refuse them with its reason."""
+        values = dict(self._values)
+        values.update({p.name: p.value for p in params})
+        period = self.gate.sample_period_s or 1e-3
+        try:
+            self.make_algorithm(period, values)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply an accepted change."""
+        self._values.update({p.name: p.value for p in params})
+        if params:
+            self.rebuild(self._values)
+
+    # -- data ------------------------------------------------------------------------------
+    def on_command(self, msg: Any) -> None:
+        """Keep recent commands for ``input_source = command``."""
+        try:
+            stamp_ns, values = contracts.COMMAND.decode(msg)
+        except ValueError:
+            self.gate.counts['non_finite'] += 1
+            return
+        if self.input_source == 'command':
+            self._commands.append((stamp_ns, float(values[0])))
+            del self._commands[:-64]
+
+    def _input_before(self, stamp_ns: int) -> float:
+        held = 0.0
+        for command_stamp, value in self._commands:
+            if command_stamp < stamp_ns:
+                held = value
+        return held
+
+    def on_measurement(self, msg: Any) -> None:
+        """Admit, bridge gaps, step, publish."""
+        try:
+            stamp_ns, values = contracts.MEASUREMENT.decode(msg)
+        except contracts.NonFiniteSampleError:
+            self.gate.counts['non_finite'] += 1
+            self.get_logger().warning('non-finite sample rejected', throttle_duration_sec=1.0)
+            self._diagnose_soon()
+            return
+        except contracts.ContractViolation as error:
+            self.gate.counts['non_finite'] += 1
+            self.get_logger().warning(f'sample rejected: {error}', throttle_duration_sec=1.0)
+            return
+        y = float(values[0])
+        u = float(values[2]) if self.input_source == 'measurement' else self._input_before(
+            stamp_ns)
+        admission = self.gate.admit(stamp_ns, [y, u])
+        if not admission.accepted:
+            self.get_logger().warning(
+                f'sample at {stamp_ns} ns rejected ({admission.verdict})',
+                throttle_duration_sec=1.0)
+            self._diagnose_soon()
+            return
+        if self.algorithm is None:
+            if admission.first:
+                self._pending = (stamp_ns, y, u)
+                return
+            self.algorithm = self.make_algorithm(self.gate.sample_period_s, self._values)
+            if self._pending is not None:
+                self._process(*self._pending)
+                self._pending = None
+        if admission.restart:
+            self.algorithm.reset(keep_parameters=True)
+            self._last = None
+        elif admission.fill and self._last is not None:
+            for _ in range(admission.fill):
+                self.step_algorithm(*self._last)
+        self._process(stamp_ns, y, u)
+
+    def _process(self, stamp_ns: int, y: float, u: float) -> None:
+        outputs = self.step_algorithm(y, u)
+        self._last = (y, u)
+        if all_finite(outputs):
+            self.publish_outputs(stamp_ns, outputs)
+            self.counters['published'] += 1
+        else:
+            self.counters['non_finite_outputs'] += 1
+        self._samples_since_diag += 1
+        period = self.gate.sample_period_s or 1.0
+        if self._samples_since_diag * period >= float(self._values['diagnostics_period_s']):
+            self.publish_diagnostics(stamp_ns)
+
+    def _diagnose_soon(self) -> None:
+        self.publish_diagnostics(self.gate.last_stamp_ns or 0)
+
+    def publish_diagnostics(self, stamp_ns: int) -> None:
+        """Counters of the gate and the node."""
+        self._samples_since_diag = 0
+        values: dict[str, object] = dict(self.gate.counts)
+        values.update(self.counters)
+        values['rejected_updates'] = getattr(self.algorithm, 'rejected_updates', 0)
+        problems = self.gate.counts['non_finite'] + self.gate.counts['not_later']
+        self._pub_diag.publish(contracts.diagnostics_message(
+            stamp_ns, f'{self.diagnostics_name}/{self.get_name()}', 0 if problems == 0 else 1,
+            'ok' if problems == 0 else 'bad samples rejected', values))
+
+
+def all_finite(outputs: Any) -> bool:
+    """True when every number in ``outputs`` (array, or tuple/dict of arrays) is finite."""
+    if isinstance(outputs, dict):
+        return all(all_finite(v) for v in outputs.values())
+    if isinstance(outputs, (tuple, list)):
+        return all(all_finite(v) for v in outputs)
+    return bool(np.all(np.isfinite(np.asarray(outputs, dtype=float))))
+
+
+def spin_node(factory: Callable[[], Node], args: Any = None) -> int:
+    """Run a node to SIGINT with the Jazzy main() pattern; bad parameters exit 2."""
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except (ValueError, rclpy.exceptions.InvalidParameterValueException,
+                rclpy.exceptions.InvalidParameterTypeException) as error:
+            sys.stderr.write(f'{getattr(factory, "__name__", "node")}: invalid configuration: '
+                             f'{error}\n')
+            return 2
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,121 @@
+"""One-mode estimator node: differentiator + adaptive estimator (3.5)-(3.9) of Theta.
+
+The measured tip y is divided by ``output_gain`` (W1(L) = -2) to give the modal
+displacement, differentiated by the Levant differentiator, and fed with the input to the
+adaptive law Theta_hat' = -Gamma W (the stable sign; see thesis-notes.md). Publishes the
+modal states, Theta_hat with the excitation level, and omega/zeta/b11.
+
+Run: ``ros2 run beam_estimation one_mode_estimator`` or
+``python -m beam_estimation.one_mode_node``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from beam_msgs_py import contracts
+
+from beam_estimation.differentiator import DifferentiatorSettings, VARIANTS
+from beam_estimation.estimator_node import (
+    EstimatorNode,
+    float_descriptor,
+    spin_node,
+    text_descriptor,
+)
+from beam_estimation.one_mode import OneModeChain, OneModeGains
+
+PARAMETERS = {
+    'b11': (9.64, float_descriptor('Known modal input gain b11 = z1/m11 [m/(s^2 V)]',
+                                   -1e6, 1e6)),
+    'output_gain': (-2.0, float_descriptor(
+        'Tip displacement per modal displacement, W1(L) [-]', -1e3, 1e3)),
+    'gamma_theta1': (1e11, float_descriptor('Adaptation gain Gamma for Theta1', 0.0, 1e30)),
+    'gamma_theta2': (1e8, float_descriptor('Adaptation gain Gamma for Theta2', 0.0, 1e30)),
+    'filter_time_constant_s': (0.001, float_descriptor('Filter constant kf [s]', 1e-7, 1e3)),
+    'forgetting_rate_per_s': (0.1, float_descriptor('Forgetting factor l [1/s]', 0.0, 1e6)),
+    'theta1_initial_per_s': (0.0, float_descriptor('Theta1_hat(0) [1/s]', -1e9, 1e9)),
+    'theta2_initial_per_s2': (0.0, float_descriptor('Theta2_hat(0) [1/s^2]', -1e12, 1e12)),
+    'excitation_threshold': (1e-10, float_descriptor(
+        'Freeze adaptation while lambda_min(M) is below this [-]', 0.0, 1e6)),
+    'warmup_s': (-1.0, float_descriptor(
+        'No adaptation for this long after a (re)start [s]; < 0 = 20 kf', -1.0, 1e6)),
+    'lipschitz_bound': (100.0, float_descriptor(
+        'Differentiator bound on |d2 x1/dt2| of the modal displacement [m/s^2]; it must '
+        'cover the input-driven jumps b11*du too', 1e-12, 1e12)),
+    'differentiator_variant': ('implicit', text_descriptor("'implicit' or 'explicit'")),
+}
+
+
+def make_chain(sample_period_s: float, values: dict[str, Any]) -> OneModeChain:
+    """The estimator chain a node's parameter values describe."""
+    if values['differentiator_variant'] not in VARIANTS:
+        raise ValueError(f"parameter 'differentiator_variant': choose one of {list(VARIANTS)}")
+    if float(values['output_gain']) == 0.0:
+        raise ValueError("parameter 'output_gain' must not be 0")
+    warmup = float(values['warmup_s'])
+    gains = OneModeGains(
+        adaptation_gain=(float(values['gamma_theta1']), float(values['gamma_theta2'])),
+        filter_time_constant_s=float(values['filter_time_constant_s']),
+        forgetting_rate_per_s=float(values['forgetting_rate_per_s']),
+        initial_parameters=(float(values['theta1_initial_per_s']),
+                            float(values['theta2_initial_per_s2'])),
+        excitation_threshold=float(values['excitation_threshold']),
+        warmup_s=None if warmup < 0.0 else warmup)
+    return OneModeChain(
+        sample_period_s, float(values['b11']),
+        DifferentiatorSettings(lipschitz_bound=float(values['lipschitz_bound']),
+                               variant=str(values['differentiator_variant'])),
+        gains, output_gain=float(values['output_gain']))
+
+
+class OneModeEstimatorNode(EstimatorNode):
+    """Online one-mode damping and stiffness estimate."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('one_mode_estimator', PARAMETERS, **kwargs)
+        self._pub_states = self.create_publisher(
+            contracts.ONE_MODE_STATES.msg_type, contracts.ONE_MODE_STATES.name,
+            contracts.ONE_MODE_STATES.qos)
+        self._pub_params = self.create_publisher(
+            contracts.ONE_MODE_PARAMETERS.msg_type, contracts.ONE_MODE_PARAMETERS.name,
+            contracts.ONE_MODE_PARAMETERS.qos)
+        self._pub_modal = self.create_publisher(
+            contracts.ONE_MODE_MODAL.msg_type, contracts.ONE_MODE_MODAL.name,
+            contracts.ONE_MODE_MODAL.qos)
+
+    def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
+        """See :func:`make_chain`."""
+        return make_chain(sample_period_s, values)
+
+    def rebuild(self, values: dict[str, Any]) -> None:
+        """New gains continue from the current estimate (and restart the filters)."""
+        if self.algorithm is not None:
+            theta = self.algorithm.estimator.parameters
+            values = dict(values, theta1_initial_per_s=float(theta[0]),
+                          theta2_initial_per_s2=float(theta[1]))
+        super().rebuild(values)
+
+    def step_algorithm(self, y: float, u: float) -> Any:
+        """Outputs plus the excitation level and freeze flag of this sample."""
+        outputs = self.algorithm.step(y, u)
+        return (outputs, self.algorithm.excitation_level,
+                1.0 if self.algorithm.estimator.frozen else 0.0)
+
+    def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
+        """States, Theta_hat, omega/zeta/b11."""
+        values, excitation, frozen = outputs
+        self._pub_states.publish(contracts.ONE_MODE_STATES.encode(stamp_ns, values[:2]))
+        self._pub_params.publish(contracts.ONE_MODE_PARAMETERS.encode(
+            stamp_ns, [values[2], values[3], excitation, frozen]))
+        self._pub_modal.publish(contracts.modal_message(
+            stamp_ns, [values[4]], [values[5]], [self.algorithm.estimator.b11]))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run beam_estimation one_mode_estimator``."""
+    return spin_node(OneModeEstimatorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

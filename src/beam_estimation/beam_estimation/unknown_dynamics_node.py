@@ -1,0 +1,105 @@
+"""Unknown-dynamics estimator node: USDE (5.4)-(5.5), ESO (5.21) or RBFNN (5.13)-(5.19).
+
+The measured tip is scaled to the modal displacement x1 of (5.3) (divided by
+``output_gain`` = W1(L) = -2), x2 comes from the Euler difference or the Levant
+differentiator (``velocity_source``), and the chosen estimator gives F_w_hat [m/s^2],
+published on ``/beam/estimation/unknown_dynamics/disturbance`` with x1 and x2.
+
+Run: ``ros2 run beam_estimation unknown_dynamics_estimator --ros-args -p method:=usde`` or
+``python -m beam_estimation.unknown_dynamics_node``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from beam_msgs_py import contracts
+
+from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
+from beam_estimation.estimator_node import (
+    EstimatorNode,
+    float_descriptor,
+    spin_node,
+    text_descriptor,
+)
+from beam_estimation.unknown_dynamics import NominalModel
+from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
+
+PARAMETERS = {
+    'method': ('usde', text_descriptor("Estimator: 'usde', 'eso' or 'rbfnn'", read_only=True)),
+    'stiffness_k1': (1532.98, float_descriptor('Nominal k1 of (5.3) [1/s^2]', -1e9, 1e9)),
+    'damping_c1': (1.62, float_descriptor('Nominal c1 of (5.3) [1/s]', -1e6, 1e6)),
+    'input_gain_b1': (9.64, float_descriptor('Nominal b1 of (5.3) [m/(s^2 V)]', -1e6, 1e6)),
+    'output_gain': (-2.0, float_descriptor('Tip per modal displacement W1(L) [-]', -1e3, 1e3)),
+    'velocity_source': ('levant', text_descriptor("x2 from 'euler' or 'levant'")),
+    'lipschitz_bound': (100.0, float_descriptor(
+        "Levant bound on |x1''| [m/s^2]", 1e-12, 1e12)),
+    'filter_time_constant_s': (0.001, float_descriptor(
+        'USDE/RBFNN filter constant kf [s]', 1e-7, 1e3)),
+    'observer_bandwidth_rad_s': (1000.0, float_descriptor(
+        'ESO bandwidth omega_o, poles (s + omega_o)^3 [rad/s]', 1e-3, 1e7)),
+    'rbf_learning_gain': (1e4, float_descriptor('RBFNN weight gain Gamma_w [-]', 0.0, 1e15)),
+    'rbf_forgetting_rate_per_s': (800.0, float_descriptor(
+        'RBFNN forgetting l [1/s]', 0.0, 1e9)),
+    'rbf_width': (5.0, float_descriptor('RBFNN Gaussian width [-]', 1e-9, 1e9)),
+}
+
+
+def make_unknown_dynamics_chain(sample_period_s: float, values: dict[str, Any]
+                                ) -> UnknownDynamicsChain:
+    """The chain a node's parameter values describe."""
+    method = str(values['method'])
+    if method not in METHODS:
+        raise ValueError(f"parameter 'method': choose one of {list(METHODS)}, got {method!r}")
+    source = str(values['velocity_source'])
+    if source not in VELOCITY_SOURCES:
+        raise ValueError(f"parameter 'velocity_source': choose one of {list(VELOCITY_SOURCES)}")
+    model = NominalModel(stiffness=float(values['stiffness_k1']),
+                         damping=float(values['damping_c1']),
+                         input_gain=float(values['input_gain_b1']))
+    settings: dict[str, Any] = {
+        'usde': {'filter_time_constant_s': float(values['filter_time_constant_s'])},
+        'eso': {'observer_bandwidth_rad_s': float(values['observer_bandwidth_rad_s'])},
+        'rbfnn': {'filter_time_constant_s': float(values['filter_time_constant_s']),
+                  'learning_gain': float(values['rbf_learning_gain']),
+                  'forgetting_rate_1ps': float(values['rbf_forgetting_rate_per_s']),
+                  'widths': float(values['rbf_width'])},
+    }[method]
+    estimator = make_unknown_dynamics_estimator(method, sample_period_s, model, settings)
+    velocity = VelocitySource(sample_period_s, source, float(values['lipschitz_bound']))
+    try:
+        return UnknownDynamicsChain(estimator, velocity, float(values['output_gain']))
+    except ValueError as error:
+        raise ValueError(f"parameter 'output_gain': {error}") from None
+
+
+class UnknownDynamicsEstimatorNode(EstimatorNode):
+    """Online estimate of the lumped unknown dynamics F_w."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('unknown_dynamics_estimator', PARAMETERS, **kwargs)
+        self._pub = self.create_publisher(
+            contracts.DISTURBANCE_ESTIMATE.msg_type, contracts.DISTURBANCE_ESTIMATE.name,
+            contracts.DISTURBANCE_ESTIMATE.qos)
+        self._names: list[str] | None = None
+
+    def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
+        """See :func:`make_unknown_dynamics_chain`."""
+        return make_unknown_dynamics_chain(sample_period_s, values)
+
+    def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
+        """x1, x2 and the estimator's channels (F_w_hat first)."""
+        if self._names is None:
+            self._names = list(self.algorithm.channel_names)
+        self._pub.publish(contracts.DISTURBANCE_ESTIMATE.encode(
+            stamp_ns, outputs, names=self._names))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run beam_estimation unknown_dynamics_estimator``."""
+    return spin_node(UnknownDynamicsEstimatorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
