@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from beam_estimation.sample_gate import SampleGate
-from beam_estimation.velocity import VelocitySource
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+
+from beam_estimation.sample_gate import SampleGate
+from beam_estimation.velocity import VelocitySource
 
 P = 1_250_000  # 800 Hz in ns
 
