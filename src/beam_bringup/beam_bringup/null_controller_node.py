@@ -30,6 +30,7 @@ class NullControllerNode(Node):
         self.rejected = 0
         self._pub = self.create_publisher(
             contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+        self._write = contracts.COMMAND.writer()
         self.create_subscription(
             contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
             contracts.MEASUREMENT.qos)
@@ -43,7 +44,7 @@ class NullControllerNode(Node):
             self.get_logger().warning(f'sample rejected: {error}', throttle_duration_sec=1.0)
             return
         voltage = float(self.get_parameter('voltage_v').value)
-        self._pub.publish(contracts.COMMAND.encode(stamp_ns, [voltage]))
+        self._pub.publish(self._write(stamp_ns, [voltage]))
         self.replies += 1
 
 

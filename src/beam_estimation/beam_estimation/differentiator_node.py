@@ -53,6 +53,7 @@ class DifferentiatorNode(EstimatorNode):
         self._pub = self.create_publisher(
             contracts.DIFFERENTIATOR_STATES.msg_type, contracts.DIFFERENTIATOR_STATES.name,
             contracts.DIFFERENTIATOR_STATES.qos)
+        self._write = contracts.DIFFERENTIATOR_STATES.writer()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """See :func:`make_differentiator`."""
@@ -65,7 +66,7 @@ class DifferentiatorNode(EstimatorNode):
 
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """x1_hat, x2_hat."""
-        self._pub.publish(contracts.DIFFERENTIATOR_STATES.encode(stamp_ns, outputs))
+        self._pub.publish(self._write(stamp_ns, outputs))
 
 
 def main(args: Sequence[str] | None = None) -> int:

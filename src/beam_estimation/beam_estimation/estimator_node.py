@@ -16,6 +16,7 @@ bench); with ``input_source = command`` it is the last command stamped before t_
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+import math
 from typing import Any, Callable
 
 from beam_msgs_py import contracts
@@ -248,12 +249,15 @@ class EstimatorNode(Node, ABC):
 
 
 def all_finite(outputs: Any) -> bool:
-    """True when every number in ``outputs`` (array, or tuple/dict of arrays) is finite."""
+    """True when every number in ``outputs`` (array, number, or tuple/dict of them) is
+    finite."""
+    if isinstance(outputs, np.ndarray):
+        return bool(np.isfinite(outputs).all())
     if isinstance(outputs, dict):
         return all(all_finite(v) for v in outputs.values())
     if isinstance(outputs, (tuple, list)):
         return all(all_finite(v) for v in outputs)
-    return bool(np.all(np.isfinite(np.asarray(outputs, dtype=float))))
+    return math.isfinite(float(outputs))
 
 
 def spin_node(factory: Callable[[], Node], args: Any = None) -> int:

@@ -83,6 +83,9 @@ class OneModeEstimatorNode(EstimatorNode):
         self._pub_modal = self.create_publisher(
             contracts.ONE_MODE_MODAL.msg_type, contracts.ONE_MODE_MODAL.name,
             contracts.ONE_MODE_MODAL.qos)
+        self._write_states = contracts.ONE_MODE_STATES.writer()
+        self._write_params = contracts.ONE_MODE_PARAMETERS.writer()
+        self._write_modal = contracts.ONE_MODE_MODAL.writer(['mode1'])
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """See :func:`make_chain`."""
@@ -105,11 +108,12 @@ class OneModeEstimatorNode(EstimatorNode):
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """States, Theta_hat, omega/zeta/b11."""
         values, excitation, frozen = outputs
-        self._pub_states.publish(contracts.ONE_MODE_STATES.encode(stamp_ns, values[:2]))
-        self._pub_params.publish(contracts.ONE_MODE_PARAMETERS.encode(
+        self._pub_states.publish(self._write_states(stamp_ns, values[:2]))
+        self._pub_params.publish(self._write_params(
             stamp_ns, [values[2], values[3], excitation, frozen]))
-        self._pub_modal.publish(contracts.modal_message(
-            stamp_ns, [values[4]], [values[5]], [self.algorithm.estimator.b11]))
+        self._pub_modal.publish(self._write_modal(
+            stamp_ns, [values[4]], velocity=[values[5]],
+            effort=[self.algorithm.estimator.b11]))
 
 
 def main(args: Sequence[str] | None = None) -> int:

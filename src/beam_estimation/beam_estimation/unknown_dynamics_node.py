@@ -82,7 +82,7 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
         self._pub = self.create_publisher(
             contracts.DISTURBANCE_ESTIMATE.msg_type, contracts.DISTURBANCE_ESTIMATE.name,
             contracts.DISTURBANCE_ESTIMATE.qos)
-        self._names: list[str] | None = None
+        self._write: contracts.JointStateWriter | None = None
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """See :func:`make_unknown_dynamics_chain`."""
@@ -90,10 +90,9 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
 
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """x1, x2 and the estimator's channels (F_w_hat first)."""
-        if self._names is None:
-            self._names = list(self.algorithm.channel_names)
-        self._pub.publish(contracts.DISTURBANCE_ESTIMATE.encode(
-            stamp_ns, outputs, names=self._names))
+        if self._write is None or self._write.names != self.algorithm.channel_names:
+            self._write = contracts.DISTURBANCE_ESTIMATE.writer(self.algorithm.channel_names)
+        self._pub.publish(self._write(stamp_ns, outputs))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -15,6 +15,7 @@ Run ``python -m beam_msgs_py.contracts`` to print the README topic table.
 
 from __future__ import annotations
 
+import array
 from dataclasses import dataclass
 import math
 import sys
@@ -151,6 +152,17 @@ class TopicContract:
         msg.position = values
         return msg
 
+    def writer(self, names: Sequence[str] | None = None) -> 'JointStateWriter':
+        """A reusable message for publishing this topic at a high rate (see
+        :class:`JointStateWriter`)."""
+        if self.msg_type is not JointState:
+            raise TypeError(f'{self.name} is not a JointState topic')
+        if names is None:
+            if self.channels is None:
+                raise ContractViolation(f'{self.name} has a variable layout: give names')
+            names = self.channel_names
+        return JointStateWriter(self.name, tuple(names))
+
     def decode(self, msg: object) -> tuple[int, NDArray[np.float64]]:
         """Return (stamp [ns], values) of a JointState of this topic.
 
@@ -163,19 +175,65 @@ class TopicContract:
         NonFiniteSampleError
             A value is NaN or Inf.
         """
-        stamp_ns = stamp_to_ns(msg.header.stamp)  # type: ignore[attr-defined]
-        values = np.asarray(msg.position, dtype=float)  # type: ignore[attr-defined]
+        stamp = msg.header.stamp  # type: ignore[attr-defined]
+        stamp_ns = int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)
+        position = msg.position  # type: ignore[attr-defined]
+        if isinstance(position, array.array):
+            values = np.frombuffer(position, dtype=np.float64)
+        else:
+            values = np.asarray(position, dtype=float)
         if self.channels is not None:
-            names = tuple(msg.name)  # type: ignore[attr-defined]
-            if names != self.channel_names:
+            names = msg.name  # type: ignore[attr-defined]
+            if len(names) != len(self.channels) or tuple(names) != self.channel_names:
                 raise ContractViolation(
-                    f'{self.name}: channels {names} do not match {self.channel_names}')
-        if values.size and not np.all(np.isfinite(values)):
+                    f'{self.name}: channels {tuple(names)} do not match {self.channel_names}')
+        if values.size and not np.isfinite(values).all():
             bad = [n for n, v in zip(msg.name, values) if not math.isfinite(v)]  # type: ignore
             raise NonFiniteSampleError(
                 f'{self.name} sample at t = {stamp_ns * 1e-9:.6f} s has non-finite '
                 f'channel(s) {bad}: {values.tolist()}')
         return stamp_ns, values
+
+
+class JointStateWriter:
+    """One JointState, refilled per sample: building a message costs ~7 us, refilling it
+    under 1 us. rclpy serialises on publish, so reusing the object is safe.
+
+    Parameters
+    ----------
+    topic : str
+        For error messages.
+    names : tuple of str
+        The channel names (fixed for the writer's life).
+    """
+
+    def __init__(self, topic: str, names: tuple[str, ...]) -> None:
+        self.topic = topic
+        self.names = names
+        self.msg = JointState()
+        self.msg.header.frame_id = 'beam'
+        self.msg.name = list(names)
+
+    def __call__(self, stamp_ns: int, values: Sequence[float] | NDArray[np.float64],
+                 velocity: Sequence[float] | None = None,
+                 effort: Sequence[float] | None = None) -> JointState:
+        """The message for sample ``stamp_ns`` [ns] with ``values`` in ``position``."""
+        data = array.array('d', values.tolist() if isinstance(values, np.ndarray) else values)
+        if len(data) != len(self.names):
+            raise ContractViolation(
+                f'{self.topic}: {len(data)} values for {len(self.names)} channels')
+        sec, nanosec = divmod(int(stamp_ns), NANOSECONDS_PER_SECOND)
+        stamp = self.msg.header.stamp
+        stamp.sec = sec
+        stamp.nanosec = nanosec
+        self.msg.position = data
+        if velocity is not None:
+            self.msg.velocity = array.array(
+                'd', velocity.tolist() if isinstance(velocity, np.ndarray) else velocity)
+        if effort is not None:
+            self.msg.effort = array.array(
+                'd', effort.tolist() if isinstance(effort, np.ndarray) else effort)
+        return self.msg
 
 
 def stamp_from_ns(stamp_ns: int) -> Time:

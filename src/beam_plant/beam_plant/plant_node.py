@@ -194,6 +194,9 @@ class PlantNode(Node):
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
+        self._write_measurement = contracts.MEASUREMENT.writer()
+        self._write_output = contracts.TRUE_OUTPUT.writer()
+        self._write_state = contracts.TRUE_STATE.writer(self._truth_names)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._publish_modal_parameters()
         if self.mode == 'lockstep':
@@ -383,20 +386,18 @@ class PlantNode(Node):
         sample = sim.sample()
         stamp = sample.stamp_ns
         self._pub_clock.publish(contracts.clock_message(stamp))
-        self._pub_output.publish(contracts.TRUE_OUTPUT.encode(stamp, sample.true))
+        self._pub_output.publish(self._write_output(stamp, sample.true))
         rows = sim.simulator.state_rows(self._truth_rows)
-        state_msg = contracts.TRUE_STATE.encode(
-            stamp, rows[:len(self._truth_names)], names=self._truth_names)
-        if self._has_velocity:
-            state_msg.velocity = [float(v) for v in rows[len(self._truth_names):]]
-        self._pub_state.publish(state_msg)
+        count = len(self._truth_names)
+        self._pub_state.publish(self._write_state(
+            stamp, rows[:count], velocity=rows[count:] if self._has_velocity else None))
         self.counters['samples'] += 1
         if sample.index % self._diag_every == 0:
             self._publish_diagnostics(stamp)
         if self.mode == 'lockstep':
             self._timeout_timer.reset()
         # The measurement goes last, so that a fast reply never overtakes the other topics.
-        self._pub_measurement.publish(contracts.MEASUREMENT.encode(stamp, sample.measured))
+        self._pub_measurement.publish(self._write_measurement(stamp, sample.measured))
 
     def _finish(self) -> None:
         self.done = True

@@ -1,0 +1,82 @@
+"""Cost of each estimator node's measurement callback, per sample.
+
+Each node is built in-process and its ``on_measurement`` callback is called directly with
+prepared messages of a 7 Hz square-wave run of the one-mode plant, so the figure is the
+whole callback: decode, admission, the algorithm, encode and publish (no subscriber). The
+target is <= 50 us per sample for each node, so that all of them fit in the 1250 us of an
+800 Hz loop. Prints only.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+from beam_msgs_py import contracts  # noqa: E402
+from beam_plant.plant import PlantConfig, PlantSimulation  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+SAMPLES = 4000
+RATE_HZ = 800.0
+
+
+def node_factories() -> list[tuple[str, object, list[Parameter]]]:
+    from beam_estimation.differentiator_node import DifferentiatorNode
+    from beam_estimation.one_mode_node import OneModeEstimatorNode
+    from beam_estimation.unknown_dynamics_node import UnknownDynamicsEstimatorNode
+
+    cases: list[tuple[str, object, list[Parameter]]] = [
+        ('differentiator', DifferentiatorNode, []),
+        ('one_mode_estimator', OneModeEstimatorNode, []),
+    ]
+    for method in ('usde', 'eso', 'rbfnn'):
+        cases.append((f'unknown_dynamics {method}', UnknownDynamicsEstimatorNode,
+                      [Parameter('method', value=method)]))
+    try:
+        from beam_estimation.multi_mode_node import MultiModeEstimatorNode
+    except ImportError:
+        return cases
+    for method in ('adaptive', 'gradient', 'ls', 'adaptive,gradient,ls'):
+        cases.append((f'multi_mode {method}', MultiModeEstimatorNode,
+                      [Parameter('method', value=method)]))
+    return cases
+
+
+def messages() -> list[object]:
+    sim = PlantSimulation(PlantConfig(model='one_mode_ch3'))
+    k = np.arange(SAMPLES)
+    commands = np.where(np.sin(2 * np.pi * 7 * k / RATE_HZ) >= 0, 0.5, -0.5)
+    measured, _ = sim.batch(commands)
+    return [contracts.MEASUREMENT.encode(contracts.sample_stamp_ns(i, RATE_HZ), row)
+            for i, row in enumerate(measured)]
+
+
+def main() -> int:
+    msgs = messages()
+    context = Context()
+    rclpy.init(context=context)
+    print(f'Estimator node callbacks, {SAMPLES} samples each (target <= 50 us/sample)')
+    print(f'{"node":<34} {"us/sample":>10} {"published":>10}')
+    try:
+        for name, factory, params in node_factories():
+            node = factory(context=context, parameter_overrides=params)  # type: ignore
+            callback = node.on_measurement
+            start = time.perf_counter()
+            for msg in msgs:
+                callback(msg)
+            cost = (time.perf_counter() - start) / SAMPLES
+            print(f'{name:<34} {cost * 1e6:>10.1f} {node.counters["published"]:>10}')
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
