@@ -9,10 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from beam_msgs_py.contracts import markdown_table
-from beam_plant.plant_node import markdown_parameter_table
+from beam_plant.plant_node import parameter_table
 
 README = Path(__file__).resolve().parents[1] / 'README.md'
-SECTIONS = {'topics': markdown_table, 'plant-parameters': markdown_parameter_table}
+SECTIONS = {'topics': markdown_table, 'plant-parameters': parameter_table}
 
 
 def main() -> int:

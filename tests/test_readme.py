@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from beam_plant.plant_node import markdown_parameter_table, PARAMETERS
+from beam_plant.plant_node import parameter_table, PARAMETERS
 
 README = Path(__file__).resolve().parents[1] / 'README.md'
 
@@ -17,9 +17,8 @@ def section(name: str) -> str:
 
 
 def test_plant_parameter_table_matches_the_node() -> None:
-    assert section('plant-parameters') == markdown_parameter_table(), (
-        'README plant parameter table is stale: paste beam_plant.plant_node.'
-        'markdown_parameter_table()')
+    assert section('plant-parameters') == parameter_table(), (
+        'README plant parameter table is stale: run scripts/update_readme_tables.py')
     for name in PARAMETERS:
         assert f'`{name}`' in section('plant-parameters')
 

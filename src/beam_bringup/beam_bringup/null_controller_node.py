@@ -12,7 +12,7 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from beam_msgs_py.params import float_descriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -23,9 +23,8 @@ class NullControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('null_controller', **kwargs)
-        self.declare_parameter('voltage_v', 0.0, ParameterDescriptor(
-            description='Constant command [V]', floating_point_range=[
-                FloatingPointRange(from_value=-1e4, to_value=1e4, step=0.0)]))
+        self.declare_parameter('voltage_v', 0.0, float_descriptor(
+            'Constant command [V]', -1e4, 1e4))
         self.replies = 0
         self.rejected = 0
         self._pub = self.create_publisher(

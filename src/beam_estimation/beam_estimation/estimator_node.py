@@ -20,13 +20,14 @@ import math
 from typing import Any, Callable
 
 from beam_msgs_py import contracts
-import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
+from beam_msgs_py.params import (
+    float_descriptor,
+    int_descriptor,
+    ParameterSpecs,
+    text_descriptor,
 )
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -35,28 +36,7 @@ from beam_estimation.sample_gate import SampleGate
 INPUT_SOURCES = ('measurement', 'command')
 
 
-def float_descriptor(description: str, low: float, high: float, read_only: bool = False
-                     ) -> ParameterDescriptor:
-    """A double parameter with a range."""
-    return ParameterDescriptor(
-        description=description, read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)])
-
-
-def int_descriptor(description: str, low: int, high: int, read_only: bool = False
-                   ) -> ParameterDescriptor:
-    """An integer parameter with a range."""
-    return ParameterDescriptor(
-        description=description, read_only=read_only,
-        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)])
-
-
-def text_descriptor(description: str, read_only: bool = False) -> ParameterDescriptor:
-    """A string (or other untyped-range) parameter."""
-    return ParameterDescriptor(description=description, read_only=read_only)
-
-
-COMMON_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+COMMON_PARAMETERS: ParameterSpecs = {
     'sample_rate_hz': (0.0, float_descriptor(
         'Sample rate f_s [Hz]; 0 = take the period from the stamps of the stream', 0.0, 1e6,
         read_only=True)),
@@ -85,7 +65,7 @@ class EstimatorNode(Node, ABC):
     diagnostics_name = 'beam_estimation'
 
     def __init__(self, node_name: str,
-                 extra_parameters: dict[str, tuple[Any, ParameterDescriptor]],
+                 extra_parameters: ParameterSpecs,
                  **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self._parameter_specs = dict(COMMON_PARAMETERS, **extra_parameters)

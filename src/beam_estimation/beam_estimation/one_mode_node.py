@@ -15,14 +15,10 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.differentiator import DifferentiatorSettings, VARIANTS
-from beam_estimation.estimator_node import (
-    EstimatorNode,
-    float_descriptor,
-    spin_node,
-    text_descriptor,
-)
+from beam_estimation.estimator_node import EstimatorNode, spin_node
 from beam_estimation.one_mode import OneModeChain, OneModeGains
 
 PARAMETERS = {

@@ -15,14 +15,10 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
-from beam_estimation.estimator_node import (
-    EstimatorNode,
-    float_descriptor,
-    spin_node,
-    text_descriptor,
-)
+from beam_estimation.estimator_node import EstimatorNode, spin_node
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
 

@@ -21,13 +21,15 @@ import time
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
-import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
+from beam_msgs_py.params import (
+    float_descriptor,
+    int_descriptor,
+    markdown_parameter_table,
+    ParameterSpecs,
+    text_descriptor,
 )
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -49,90 +51,69 @@ RUNTIME_SETTINGS = (
     'amplifier_gain', 'voltage_min_v', 'voltage_max_v')
 
 
-def _float(description: str, low: float, high: float, read_only: bool = True
-           ) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        description=description, read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)])
-
-
-def _int(description: str, low: int, high: int, read_only: bool = True) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        description=description, read_only=read_only,
-        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)])
-
-
-def _text(description: str, read_only: bool = True) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only)
-
-
-PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
-    'model': ('galerkin', _text(
+PARAMETERS: ParameterSpecs = {
+    'model': ('galerkin', text_descriptor(
         "Plant model: 'galerkin', 'fd', 'reduced' (balanced truncation of fd) or a preset: "
         + ', '.join(PRESETS))),
-    'modes': (2, _int('Galerkin modes [-]', 1, 6)),
-    'nodes': (10, _int('Finite-difference nodes K [-] (fd, reduced)', 4, 2000)),
-    'reduced_order': (4, _int('Balanced-truncation order r [-] (reduced)', 1, 4000)),
-    'sample_rate_hz': (800.0, _float('Sample rate f_s [Hz]', 1e-3, 1e6)),
-    'submerged_length_m': (0.0, _float('Submersion depth from the free end [m]', 0.0, LENGTH_M)),
-    'tip_release_m': (0.01, _float('Initial tip displacement, released from rest [m]',
-                                   -0.1, 0.1)),
-    'release_shape': ('static', _text(
+    'modes': (2, int_descriptor('Galerkin modes [-]', 1, 6)),
+    'nodes': (10, int_descriptor('Finite-difference nodes K [-] (fd, reduced)', 4, 2000)),
+    'reduced_order': (4, int_descriptor('Balanced-truncation order r [-] (reduced)', 1, 4000)),
+    'sample_rate_hz': (800.0, float_descriptor('Sample rate f_s [Hz]', 1e-3, 1e6)),
+    'submerged_length_m': (0.0, float_descriptor(
+        'Submersion depth from the free end [m]', 0.0, LENGTH_M)),
+    'tip_release_m': (0.01, float_descriptor(
+        'Initial tip displacement, released from rest [m]', -0.1, 0.1)),
+    'release_shape': ('static', text_descriptor(
         "Initial deflected shape: 'static' (tip-load shape) or 'thesis' ((2.113) collocation "
         'for galerkin, linear profile for fd)')),
-    'patch_start_m': (PlantConfig.patch_start_m, _float('Piezo patch start x_a [m]', 0.0,
-                                                        LENGTH_M)),
-    'patch_end_m': (PlantConfig.patch_end_m, _float('Piezo patch end x_b [m]', 0.0, LENGTH_M)),
-    'gauge_position_m': (PlantConfig.gauge_position_m, _float('Strain gauge position [m]', 0.0,
-                                                              LENGTH_M)),
-    'added_mass_coefficient': (PlantConfig.added_mass_coefficient, _float(
+    'patch_start_m': (PlantConfig.patch_start_m, float_descriptor(
+        'Piezo patch start x_a [m]', 0.0, LENGTH_M)),
+    'patch_end_m': (PlantConfig.patch_end_m, float_descriptor(
+        'Piezo patch end x_b [m]', 0.0, LENGTH_M)),
+    'gauge_position_m': (PlantConfig.gauge_position_m, float_descriptor(
+        'Strain gauge position [m]', 0.0, LENGTH_M)),
+    'added_mass_coefficient': (PlantConfig.added_mass_coefficient, float_descriptor(
         'Added-mass coefficient C_a of m_a = C_a rho_d A (2.58) [-]', 0.0, 1e4)),
-    'fluid_gap_m': (PlantConfig.fluid_gap_m, _float(
+    'fluid_gap_m': (PlantConfig.fluid_gap_m, float_descriptor(
         'Beam-to-wall gap w0 of the squeeze film (2.66) [m]', 1e-6, 10.0)),
-    'tip_noise_std_m': (0.0, _float('Tip displacement noise std [m]', 0.0, 1.0, False)),
-    'strain_noise_std': (0.0, _float('Gauge strain noise std [-]', 0.0, 1.0, False)),
-    'tip_quantum_m': (0.0, _float('Tip displacement quantum, 0 = none [m]', 0.0, 1.0, False)),
-    'strain_quantum': (0.0, _float('ADC strain quantum (LSB), 0 = none [-]', 0.0, 1.0, False)),
-    'noise_seed': (0, _int('Seed of the noise generator [-]', 0, 2 ** 31 - 1)),
-    'amplifier_gain': (1.0, _float('Amplifier gain, applied = gain * command [V/V]', 1e-6,
-                                   1e3, False)),
-    'voltage_min_v': (-100.0, _float('Lower piezo voltage limit [V]', -1e4, 1e4, False)),
-    'voltage_max_v': (250.0, _float('Upper piezo voltage limit [V]', -1e4, 1e4, False)),
-    'mode': ('lockstep', _text("Scheduling: 'lockstep' or 'realtime'")),
-    'realtime_scheduler': ('deadline', _text(
+    'tip_noise_std_m': (0.0, float_descriptor('Tip displacement noise std [m]', 0.0, 1.0)),
+    'strain_noise_std': (0.0, float_descriptor('Gauge strain noise std [-]', 0.0, 1.0)),
+    'tip_quantum_m': (0.0, float_descriptor(
+        'Tip displacement quantum, 0 = none [m]', 0.0, 1.0)),
+    'strain_quantum': (0.0, float_descriptor(
+        'ADC strain quantum (LSB), 0 = none [-]', 0.0, 1.0)),
+    'noise_seed': (0, int_descriptor('Seed of the noise generator [-]', 0, 2 ** 31 - 1)),
+    'amplifier_gain': (1.0, float_descriptor(
+        'Amplifier gain, applied = gain * command [V/V]', 1e-6, 1e3)),
+    'voltage_min_v': (-100.0, float_descriptor('Lower piezo voltage limit [V]', -1e4, 1e4)),
+    'voltage_max_v': (250.0, float_descriptor('Upper piezo voltage limit [V]', -1e4, 1e4)),
+    'mode': ('lockstep', text_descriptor("Scheduling: 'lockstep' or 'realtime'")),
+    'realtime_scheduler': ('deadline', text_descriptor(
         "Realtime only: 'deadline' (sleep until each sample time, spin for the reply in "
         "between; needs PlantNode.run) or 'timer' (an rclpy steady-clock timer)")),
-    'lockstep_timeout_s': (0.5, _float(
+    'lockstep_timeout_s': (0.5, float_descriptor(
         'Lockstep: wall time to wait for a command before holding the last one [s]',
-        1e-4, 3600.0, False)),
-    'startup_wait_s': (5.0, _float(
+        1e-4, 3600.0)),
+    'startup_wait_s': (5.0, float_descriptor(
         'Wall time to wait for a measurement subscriber before the first sample [s]',
         0.0, 3600.0)),
-    'duration_s': (0.0, _float('Simulated time after which the node stops, 0 = run on [s]',
-                               0.0, 1e7)),
-    'ground_truth_max_coordinates': (64, _int(
+    'duration_s': (0.0, float_descriptor(
+        'Simulated time after which the node stops, 0 = run on [s]', 0.0, 1e7)),
+    'ground_truth_max_coordinates': (64, int_descriptor(
         'At most this many coordinates on the ground-truth state topic (evenly spaced '
         'subset for large FD models) [-]', 1, 10000)),
-    'diagnostics_period_s': (1.0, _float('Simulated time between diagnostics [s]', 1e-3,
-                                         1e6)),
+    'diagnostics_period_s': (1.0, float_descriptor(
+        'Simulated time between diagnostics [s]', 1e-3, 1e6)),
 }
 
 
-def markdown_parameter_table() -> str:
-    """The README table of the plant node's parameters, generated from :data:`PARAMETERS`."""
-    lines = ['| parameter | default | range | runtime | meaning |', '|---|---|---|---|---|']
-    for name, (default, descriptor) in PARAMETERS.items():
-        span = ''
-        if descriptor.floating_point_range:
-            bounds = descriptor.floating_point_range[0]
-            span = f'{bounds.from_value:g} .. {bounds.to_value:g}'
-        elif descriptor.integer_range:
-            bounds = descriptor.integer_range[0]
-            span = f'{bounds.from_value} .. {bounds.to_value}'
-        shown = f'{default:.6g}' if isinstance(default, float) else repr(default)
-        runtime = 'no' if descriptor.read_only else 'yes'
-        lines.append(f'| `{name}` | `{shown}` | {span} | {runtime} | {descriptor.description} |')
-    return '\n'.join(lines)
+def parameter_table() -> str:
+    """The README table of the plant node's parameters."""
+    return markdown_parameter_table(PARAMETERS)
+
+
+for _name, (_, _descriptor) in PARAMETERS.items():
+    _descriptor.read_only = _name not in RUNTIME_SETTINGS
 
 
 class PlantNode(Node):
