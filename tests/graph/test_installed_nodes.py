@@ -58,17 +58,22 @@ def test_plant_refuses_bad_parameters_with_a_message(args: list[str], fragment: 
     assert 'invalid configuration' in result.stderr and fragment in result.stderr
 
 
-def test_null_controller_and_recorder_start_from_install(colcon_workspace: object,
+def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: object,
                                                         tmp_path: Path) -> None:
     env = colcon_workspace.environment()  # type: ignore[attr-defined]
-    for package, name in (('beam_bringup', 'null_controller'), ('beam_bringup', 'record')):
+    executables = (('beam_bringup', 'null_controller'), ('beam_bringup', 'record'),
+                   ('beam_estimation', 'differentiator'),
+                   ('beam_estimation', 'one_mode_estimator'),
+                   ('beam_estimation', 'multi_mode_estimator'),
+                   ('beam_estimation', 'unknown_dynamics_estimator'))
+    for package, name in executables:
         exe = colcon_workspace.executable(package, name)  # type: ignore[attr-defined]
         args = ['--ros-args', '-p', f'output:={tmp_path / "bag"}'] if name == 'record' else []
         proc = subprocess.Popen([str(exe), *args], env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
         try:
             with pytest.raises(subprocess.TimeoutExpired):
-                proc.wait(timeout=3.0)  # still running: it started and spins
+                proc.wait(timeout=2.0)  # still running: it started and spins
         finally:
             proc.send_signal(2)
             code = proc.wait(timeout=20.0)
@@ -76,3 +81,17 @@ def test_null_controller_and_recorder_start_from_install(colcon_workspace: objec
         print(name, code, output[-400:])
         assert code == 0, output
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+
+
+@pytest.mark.parametrize('module, args, fragment', [
+    ('beam_estimation.multi_mode_node', ['-p', 'method:=adaptive,magic'], "'method'"),
+    ('beam_estimation.unknown_dynamics_node', ['-p', 'method:=kalman'], "'method'"),
+    ('beam_estimation.one_mode_node', ['-p', 'output_gain:=0.0'], "'output_gain'"),
+    ('beam_estimation.differentiator_node', ['-p', 'variant:=fancy'], "'variant'"),
+])
+def test_estimators_refuse_bad_parameters(module: str, args: list[str], fragment: str) -> None:
+    result = run([sys.executable, '-m', module, '--ros-args', '-p', 'sample_rate_hz:=800.0',
+                  *args])
+    print(result.stderr.strip().splitlines()[-1])
+    assert result.returncode == 2
+    assert 'invalid configuration' in result.stderr and fragment in result.stderr

@@ -7,6 +7,8 @@ from typing import Any, Callable
 
 from beam_estimation.differentiator_node import DifferentiatorNode, make_differentiator
 from beam_estimation.differentiator_node import PARAMETERS as DIFF_PARAMETERS
+from beam_estimation.multi_mode_node import make_multi_mode, MultiModeEstimatorNode
+from beam_estimation.multi_mode_node import PARAMETERS as MM_PARAMETERS
 from beam_estimation.one_mode_node import make_chain, OneModeEstimatorNode
 from beam_estimation.one_mode_node import PARAMETERS as ONE_MODE_PARAMETERS
 from beam_estimation.unknown_dynamics_node import (
@@ -103,6 +105,9 @@ CASES: dict[str, tuple[Callable[..., Node], list[contracts.TopicContract],
         OneModeEstimatorNode,
         [contracts.ONE_MODE_STATES, contracts.ONE_MODE_PARAMETERS],
         lambda y, u: make_chain(1 / RATE_HZ, defaults(ONE_MODE_PARAMETERS)).batch(y, u)),
+    'multi_mode': (
+        MultiModeEstimatorNode, [contracts.MULTI_MODE_PARAMETERS],
+        lambda y, u: make_multi_mode(1 / RATE_HZ, defaults(MM_PARAMETERS)).batch(y, u)),
     'usde': (
         UnknownDynamicsEstimatorNode, [contracts.DISTURBANCE_ESTIMATE],
         lambda y, u: make_unknown_dynamics_chain(
@@ -111,6 +116,7 @@ CASES: dict[str, tuple[Callable[..., Node], list[contracts.TopicContract],
 # Columns of each topic compared with batch(): (topic's first columns, batch columns).
 COLUMNS = {'differentiator': ([slice(0, 2)], slice(0, 2)),
            'one_mode': ([slice(0, 2), slice(0, 2)], slice(0, 4)),
+           'multi_mode': ([slice(0, 7)], slice(0, 7)),
            'usde': ([slice(0, 3)], slice(0, 3))}
 
 

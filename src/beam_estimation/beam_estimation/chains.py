@@ -82,3 +82,40 @@ class UnknownDynamicsChain:
                                      np.asarray(u, dtype=float))
         return np.array([self.step(a, b) for a, b in zip(ys.tolist(), us.tolist())]
                         ).reshape(-1, len(self.channel_names))
+
+
+class SideBySide:
+    """Several estimators on the same samples, outputs concatenated (method by method).
+
+    Parameters
+    ----------
+    estimators : dict of str to estimator
+        Each with ``step(y, u)``, ``batch``, ``reset(keep_parameters)`` and ``channel_names``;
+        the published names are ``<key>/<channel>``.
+    """
+
+    def __init__(self, estimators: dict[str, Any]) -> None:
+        if not estimators:
+            raise ValueError('SideBySide needs at least one estimator')
+        self.estimators = dict(estimators)
+        self.channel_names: tuple[str, ...] = tuple(
+            f'{key}/{name}' for key, est in self.estimators.items()
+            for name in est.channel_names)
+
+    @property
+    def rejected_updates(self) -> int:
+        """Refused updates over all estimators."""
+        return sum(int(getattr(est, 'rejected_updates', 0)) for est in self.estimators.values())
+
+    def reset(self, keep_parameters: bool = False) -> None:
+        """Reset every estimator."""
+        for est in self.estimators.values():
+            est.reset(keep_parameters=keep_parameters)
+
+    def step(self, y: float, u: float) -> NDArray[np.float64]:
+        """One sample through every estimator."""
+        return np.concatenate([est.step(y, u) for est in self.estimators.values()])
+
+    def batch(self, y: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
+        """Each estimator's batch, side by side: (N, len(channel_names))."""
+        return np.hstack([est.batch(y, u) for est in self.estimators.values()])

@@ -1,0 +1,1589 @@
+"""Multi-mode input/output parameter estimation of Ch. 4, (4.2)-(4.27).
+
+The beam with n modes, (4.1)-(4.3), has the tip transfer function (4.4)
+
+    G(s) = (b_(2n-2) s^(2n-2) + ... + b_0) / (s^(2n) + a_(2n-1) s^(2n-1) + ... + a_0),
+
+i.e. the ODE (4.6). Filtering both sides by 1/Lambda(s), Lambda(s) = (s + lambda)^(2n) =
+s^(2n) + k_(2n-1) s^(2n-1) + ... + k_0, gives the linear regression (4.7)-(4.8)
+
+    y = Theta^T Psi,
+    Theta = [b_(2n-2), ..., b_0, k_(2n-1) - a_(2n-1), ..., k_0 - a_0],
+    Psi = [s^(2n-2)/Lambda u, ..., 1/Lambda u, s^(2n-1)/Lambda y, ..., 1/Lambda y].
+
+For n = 2 this is (4.8) with seven parameters; n = 1 is (4.28); n = 3 is supported too.
+:class:`IORegressor` computes Psi from the samples, and :class:`MultiModeEstimator` runs one
+of three laws on it:
+
+- ``'adaptive'``: the P/Q filters (4.12), W = P Theta_hat - Q (4.14), the time-varying gain H
+  (4.16) and the law Theta_hat' = -Gamma H W (4.20);
+- ``'gradient'``: Theta_hat' = Gamma1 e Psi, e = y - Theta_hat^T Psi (4.26);
+- ``'ls'``: Theta_hat' = Gamma2 e Psi, Gamma2' = -Gamma2 Psi Psi^T Gamma2 (4.27).
+
+Theta_hat is then turned into omega_i, zeta_i and b_bar_i by (4.9)-(4.11), generalised to
+n modes (:func:`extract_modal_parameters`).
+
+Decisions
+---------
+Time convention. At call k the filters advance exactly from t_(k-1) to t_k, with u the
+voltage held over [t_(k-1), t_k) (zero-order hold); then y_k, the tip displacement [m] at
+t_k, is used. Nothing is advanced at k = 0.
+
+Filter realisation. 1/Lambda is a chain of 2n identical first-order sections of unit DC
+gain, z_j = (lambda/(s + lambda))^j v, one chain for v = u and one for v = y. Every section
+is well scaled. A polynomial (direct-form) realisation of (s + 100)^-4 is not: at
+dt = 1e-4 s its discrete coefficients cancel to the last digits. Psi follows from the chain
+exactly, by s^i/Lambda = lambda^(i-2n) sum_m C(i, m) (-1)^(i-m) (lambda/(s + lambda))^(2n-m).
+The chain is discretised exactly: e^(A dt) in closed form (lower-triangular Toeplitz,
+e^(-h) h^m / m!, h = lambda dt), and the input responses come from the matrix exponential
+of the chain augmented with a polynomial input generator.
+
+Output hold. u is piecewise constant, so its filters are exact (ZOH). y is not. Between
+samples it is interpolated by the Lagrange polynomial through the last
+``output_hold_order`` + 1 samples y_(k-m), ..., y_k, on [t_(k-1), t_k]; m = 1 is the
+first-order hold, and lower orders are used until enough samples exist. The filters are
+exact for that polynomial, so the y-part of Psi carries only the interpolation error. With
+noise-free (4.25) data the residual y - Theta^T Psi, relative to max |y|, is:
+
+- 1.6e-6 with the first-order hold at 10 kHz (2.5e-4 at 800 Hz);
+- 5.8e-9 quadratic, 3.4e-9 cubic at 10 kHz (1.1e-5 and 4.6e-6 at 800 Hz).
+
+The ZOH voltage makes y'' jump at every sample, which caps the order at about three. The
+residual sets the bias of every law (Q - P Theta = int Psi r), so the cubic hold is the
+default. It interpolates rather than extrapolates, and its noise gain is about 1.3.
+
+Integrals. P, Q (4.13), H^-1 (4.18) and the least-squares information matrix integrate by
+the trapezoid rule over the sample values of Psi, with the exact forgetting factors
+e^(-l dt) and e^(-gamma dt). P and Q use the same weights: with exact data Q = P Theta holds
+to the residual above, and the quadrature error moves no fixed point.
+
+Gains at 1e22-1e24. H is never formed. Its inverse obeys the linear (4.23),
+d/dt H^-1 = -gamma H^-1 + Psi Psi^T, from H^-1(0) = H(0)^-1 (1e-22, 1e-23). Likewise (4.27) is
+propagated as the information matrix Gamma2^-1, with (Gamma2^-1)' = Psi Psi^T. Every linear
+solve is done after symmetric diagonal (Jacobi) scaling. With the Table 4.1 data at 10 s the
+scaled H^-1 and P have condition numbers of 1.5e4 and 1.8e5, the raw ones 1e13 and 1e14
+(their diagonals span ten decades).
+
+Update laws. Each is solved over a step exactly, or by an A-stable implicit step:
+
+- adaptive: backward Euler of (4.20) with H, P, Q at t_k, which is linear in Theta_hat:
+  (H^-1 Gamma^-1 + dt P) Theta_k = H^-1 Gamma^-1 Theta_(k-1) + dt Q. It is L-stable, which
+  matters because Gamma H P reaches 800 1/s and grows when excitation fades. Its fixed point
+  is exactly P^-1 Q.
+- gradient: (4.26) with Psi and y held at their t_k values has the exact solution
+  Theta_k = Theta_(k-1) + Gamma1 Psi (1 - e^(-rho dt)) / rho e_k, where rho = Psi^T Gamma1 Psi
+  and e_k = y_k - Psi^T Theta_(k-1). At the thesis gains rho dt reaches about 0.6 at 10 kHz
+  and 7 at 800 Hz, where explicit Euler is unstable.
+- least squares: (4.27) has the closed form d/dt (Gamma2^-1 Theta_hat) = Psi y, so
+  Theta_k = Gamma2^-1(t_k)^-1 [Gamma2(0)^-1 Theta_hat(0) + int Psi y]. This is the exact
+  solution, with no gain windup.
+
+Extraction (4.9)-(4.11). The roots of s^(2n) + a_(2n-1) s^(2n-1) + ... + a_0 are the
+eigenvalues of the companion matrix, rescaled by a power of two to unit root size. They
+must form n complex pairs in the open left half plane with zeta < 0.99
+(:data:`MAX_DAMPING_RATIO`). Then omega_i = |p_i| and zeta_i = -Re p_i / |p_i|, sorted by
+omega. b_bar is the Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i prod_(j != i)
+(s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar = [-2, 2] that is exactly
+(4.10)-(4.11). If the roots fail the test, the estimator publishes the last valid modal
+values (zeros before the first) and sets ``modal_valid`` to 0. The published vector is
+always finite.
+
+Excitation monitor and freezing. ``lambda_min_P`` is lambda_min(P) of (4.12), Lemma 4.1's
+test. P mixes units, so its value depends on the units of u and y. With the Table 4.1 data
+lambda_min(P) = 5e-25, while the error bound of a plain ``eigvalsh``, eps ||P||, is 1.5e-26.
+It is therefore computed as 1 / lambda_max(P^-1), with P^-1 from the Jacobi-scaled matrix;
+this agrees with a long-double Jacobi reference to 1e-12.
+
+Freezing policy: adaptation is frozen at every sample where the monitored level
+(``excitation_level``) is below ``freeze_threshold``. While frozen, Theta_hat is held, and
+so are the memories a frozen law would otherwise wind up: H^-1 for the adaptive law (it
+decays as e^(-gamma t), so H grows without bound) and the LS information. The filters, P and
+Q keep running, so returning excitation is seen. The monitor is P itself by default, but P
+forgets at l = 0.01 1/s and would take on the order of 100 s to notice lost excitation;
+``monitor_forgetting_rate_per_s`` selects a separate matrix E' = -l_m E + Psi Psi^T with a
+shorter memory. The default threshold 0 never freezes, as in the thesis. With a threshold
+above 0, adaptation also waits, after a reset, until the excitation has built up.
+
+Thesis details. The diagonal gains of Section 4.4.1 are ordered as Theta in (4.8): Gamma1_i
+Psi_i^2 is then between 2 and 3e3 1/s for every i, where the reverse order would spread it
+over 20 decades. Theta_hat(0) is not given. Zeros are the default, which makes Lambda's own
+coefficients the first denominator estimate. From zeros the gradient law (4.26) with the
+printed Gamma1 is far from converged at 10 s, because the slowest mode of
+Gamma1^(1/2) Psi Psi^T Gamma1^(1/2) averages 5e-3 1/s. The LS prior
+Gamma2(0)^-1 = 1e-23 diag(1, 1, 1, 0.1, ...) with Theta_hat(0) = 0 biases the poorly excited
+directions. So neither baseline reproduces its Table 4.1 row, while the adaptive law comes
+within 3e-8 of the true omega and zeta, closer than the thesis's own row.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+import scipy.linalg
+from scipy.signal import lfilter
+
+METHODS = ('adaptive', 'gradient', 'ls')
+"""Estimation laws: (4.20), (4.26), (4.27)."""
+
+MAX_MODES = 3
+"""Largest supported n: the (s + lambda)^(2n) parameterisation degrades quickly beyond."""
+
+HOLD_ORDERS = (1, 2, 3)
+"""Supported Lagrange orders of the output hold; 1 is the first-order hold."""
+
+_LFILTER_MIN_SAMPLES = 8
+"""Recursions this long or longer use lfilter; shorter ones loop (bitwise the same)."""
+
+MAX_DAMPING_RATIO = 0.99
+"""An extracted pair with zeta >= this is not a vibration mode. This also rejects the
+numerically split multiple real roots, e.g. of Lambda itself at Theta_hat = 0, which come
+out as pairs with zeta = 1 - O(eps^(1/2n))."""
+
+_COMPLEX_PAIR_TOLERANCE = math.sqrt(1.0 - MAX_DAMPING_RATIO ** 2)
+"""A root counts as one of a mode pair if |Im p| > this times |p|, i.e. zeta < 0.99."""
+
+FloatArray = NDArray[np.float64]
+
+
+# ----------------------------------------------------------------------------------------
+# Parameterisation (4.4)-(4.8) and extraction (4.9)-(4.11)
+# ----------------------------------------------------------------------------------------
+
+def _check_modes(n_modes: object) -> int:
+    if isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer)) or not (
+            1 <= int(n_modes) <= MAX_MODES):
+        raise ValueError(f'n_modes must be an integer in 1..{MAX_MODES}, got {n_modes!r}')
+    return int(n_modes)
+
+
+def _check_positive(name: str, value: object) -> float:
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a finite number > 0, got {value!r}') from None
+    if not (math.isfinite(number) and number > 0.0):
+        raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
+    return number
+
+
+def parameter_count(n_modes: int) -> int:
+    """Number of entries of Theta in (4.8): 2n - 1 numerator and 2n denominator terms."""
+    return 4 * _check_modes(n_modes) - 1
+
+
+def filter_coefficients(n_modes: int, filter_pole_rad_s: float) -> FloatArray:
+    """[k_(2n-1), ..., k_0] of Lambda(s) = (s + lambda)^(2n) [1/s^(2n-i) for k_i].
+
+    Parameters
+    ----------
+    n_modes : int
+        Number of modes n.
+    filter_pole_rad_s : float
+        lambda [rad/s], > 0.
+    """
+    n = _check_modes(n_modes)
+    pole = _check_positive('filter_pole_rad_s', filter_pole_rad_s)
+    order = 2 * n
+    return np.array([math.comb(order, i) * pole ** (order - i)
+                     for i in range(order - 1, -1, -1)], dtype=float)
+
+
+def default_tip_mode_shape_values(n_modes: int) -> FloatArray:
+    """W_i(L) = 2 (-1)^i, i = 1..n: the tip row C_bar of (4.3) for mode shapes (2.107)."""
+    n = _check_modes(n_modes)
+    return np.array([2.0 * (-1.0) ** i for i in range(1, n + 1)])
+
+
+def parameter_names(n_modes: int) -> tuple[str, ...]:
+    """Channel names of Theta in (4.8) order, with units (u in V, y in m)."""
+    n = _check_modes(n_modes)
+    order = 2 * n
+
+    def per_s(power: int) -> str:
+        return 'per_s' if power == 1 else f'per_s{power}'
+
+    numerator = tuple(f'theta_b{j}_m_per_V_s{order - j}' for j in range(order - 2, -1, -1))
+    denominator = tuple(f'theta_k{i}_minus_a{i}_{per_s(order - i)}'
+                        for i in range(order - 1, -1, -1))
+    return numerator + denominator
+
+
+def parameters_from_transfer_function(numerator: ArrayLike, denominator: ArrayLike,
+                                      filter_pole_rad_s: float) -> FloatArray:
+    """Theta of (4.8) from the tip transfer function (4.4).
+
+    Parameters
+    ----------
+    numerator : array_like, shape (2n - 1,)
+        [b_(2n-2), ..., b_0] [m/(V s^(2n-j))].
+    denominator : array_like, shape (2n + 1,)
+        Monic [1, a_(2n-1), ..., a_0] [1/s^(2n-i)].
+    filter_pole_rad_s : float
+        lambda of Lambda(s) = (s + lambda)^(2n) [rad/s].
+
+    Returns
+    -------
+    ndarray, shape (4n - 1,)
+        [b_(2n-2), ..., b_0, k_(2n-1) - a_(2n-1), ..., k_0 - a_0].
+    """
+    num = np.asarray(numerator, dtype=float).reshape(-1)
+    den = np.asarray(denominator, dtype=float).reshape(-1)
+    if den.size % 2 != 1 or den.size < 3:
+        raise ValueError(f'denominator must have 2n + 1 entries, got {den.size}')
+    n = _check_modes(den.size // 2)
+    if num.size != 2 * n - 1:
+        raise ValueError(f'numerator must have {2 * n - 1} entries for n = {n}, got {num.size}')
+    if den[0] != 1.0:
+        raise ValueError(f'denominator must be monic, got leading coefficient {den[0]}')
+    k = filter_coefficients(n, filter_pole_rad_s)
+    return np.concatenate([num, k - den[1:]])
+
+
+def transfer_function_from_parameters(theta: ArrayLike, n_modes: int,
+                                      filter_pole_rad_s: float
+                                      ) -> tuple[FloatArray, FloatArray]:
+    """(numerator [b_(2n-2), ..., b_0], monic denominator [1, a_(2n-1), ..., a_0]) of Theta."""
+    n = _check_modes(n_modes)
+    values = np.asarray(theta, dtype=float).reshape(-1)
+    if values.size != 4 * n - 1:
+        raise ValueError(f'theta must have {4 * n - 1} entries, got {values.size}')
+    k = filter_coefficients(n, filter_pole_rad_s)
+    return values[:2 * n - 1].copy(), np.concatenate([[1.0], k - values[2 * n - 1:]])
+
+
+@dataclass(frozen=True, eq=False)
+class ModalEstimate:
+    """Modal parameters extracted from Theta by (4.9)-(4.11), sorted by frequency.
+
+    Attributes
+    ----------
+    natural_frequency : ndarray, shape (..., n)
+        omega_i [rad/s]; NaN where ``valid`` is False.
+    damping_ratio : ndarray, shape (..., n)
+        zeta_i [-]; NaN where ``valid`` is False.
+    input_gain : ndarray, shape (..., n)
+        b_bar_i [m/(s^2 V)] for W_i(L) as given; NaN where ``valid`` is False.
+    valid : ndarray of bool, shape (...)
+        The denominator has n complex pairs in the open left half plane with zeta below
+        :data:`MAX_DAMPING_RATIO`, and b_bar is finite.
+    """
+
+    natural_frequency: FloatArray
+    damping_ratio: FloatArray
+    input_gain: FloatArray
+    valid: NDArray[np.bool_]
+
+
+class _ModalExtractor:
+    """(4.9)-(4.11) for many Theta at once (``__call__``) or for one (:meth:`one`).
+
+    Both forms perform the same IEEE operations: the polynomial is rescaled by a power of
+    two (exact), the roots come from the same LAPACK call, |p| from ``np.abs`` and b_bar from
+    one Householder routine, so step and batch agree to the bit. Invalid rows hold NaN. The
+    caller sets ``np.errstate``.
+    """
+
+    def __init__(self, n_modes: int, filter_pole_rad_s: float,
+                 tip_mode_shape_values: ArrayLike | None) -> None:
+        n = self.n_modes = _check_modes(n_modes)
+        shapes = (default_tip_mode_shape_values(n) if tip_mode_shape_values is None
+                  else np.asarray(tip_mode_shape_values, dtype=float).reshape(-1))
+        if shapes.shape != (n,) or not np.all(np.isfinite(shapes)) or np.any(shapes == 0.0):
+            raise ValueError(f'tip_mode_shape_values must be {n} finite non-zero values')
+        self.shapes = shapes
+        self.shape_list = shapes.tolist()
+        self.order = 2 * n
+        self.k = filter_coefficients(n, filter_pole_rad_s)
+        self.powers = np.arange(1, self.order + 1)
+        self.inverse_powers = 1.0 / self.powers
+        self.companion = np.eye(self.order, k=-1)
+
+    def _scaled(self, a: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Coefficients of the polynomial in sigma = s / 2^e, with 2^e near its root size.
+
+        a (..., 2n) -> (scaled (..., 2n), scale (...)); non-finite rows give NaN.
+        """
+        bound = (np.abs(a) ** self.inverse_powers).max(axis=-1)   # Fujiwara's root bound
+        usable = np.isfinite(bound) & (bound > 0.0)
+        exponent = np.frexp(np.where(usable, bound, 1.0))[1]
+        scaled = np.ldexp(a, -exponent[..., None] * self.powers)   # exact powers of two
+        return (np.where(np.isfinite(bound)[..., None], scaled, np.nan),
+                np.ldexp(1.0, exponent))
+
+    def __call__(self, rows: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        n, order = self.n_modes, self.order
+        count = rows.shape[0]
+        values = np.full((count, 3 * n), np.nan)
+        scaled, scale = self._scaled(self.k[None, :] - rows[:, order - 1:])
+        finite = np.isfinite(scaled).all(axis=1) & np.isfinite(rows).all(axis=1)
+        companion = np.repeat(self.companion[None], count, axis=0)
+        companion[:, 0, :] = -np.where(finite[:, None], scaled, 0.0)
+        roots = _eigenvalues(companion) * scale[:, None]
+        magnitude = np.abs(roots)
+        imag = roots.imag
+        tolerance = _COMPLEX_PAIR_TOLERANCE * magnitude
+        valid = (finite & ((imag > tolerance).sum(axis=1) == n)
+                 & ((imag < -tolerance).sum(axis=1) == n)
+                 & (roots.real < 0.0).all(axis=1) & np.isfinite(magnitude).all(axis=1))
+        # Upper-half roots sorted by |p|: the modes in order of frequency (ties: lower index).
+        key = np.where(imag > tolerance, magnitude, np.inf)
+        pick = np.argsort(key, axis=1, kind='stable')[:, :n]
+        omega = np.take_along_axis(magnitude, pick, axis=1)
+        real = np.take_along_axis(roots.real, pick, axis=1)
+        zeta = -real / omega
+        columns = _design_columns([-2.0 * real[:, j] for j in range(n)],
+                                  [omega[:, j] * omega[:, j] for j in range(n)],
+                                  self.shape_list)
+        gains = _householder_least_squares(columns, [rows[:, m] for m in range(order - 1)],
+                                           np.sqrt, np.where)
+        gain_array = np.stack(gains, axis=1)
+        valid &= np.isfinite(gain_array).all(axis=1)
+        values[valid] = np.concatenate([omega, zeta, gain_array], axis=1)[valid]
+        return values, valid
+
+    def one(self, theta: FloatArray) -> tuple[FloatArray, bool]:
+        """:meth:`__call__` for a single Theta (4n - 1,), without the array overhead."""
+        n, order = self.n_modes, self.order
+        invalid = np.full(3 * n, np.nan), False
+        scaled, scale = self._scaled(self.k - theta[order - 1:])
+        if not (np.isfinite(scaled).all() and np.isfinite(theta).all()):
+            return invalid
+        companion = self.companion.copy()
+        companion[0, :] = -scaled
+        try:
+            roots = np.linalg.eigvals(companion[None])[0].astype(complex) * scale
+        except np.linalg.LinAlgError:
+            return invalid
+        magnitude = np.abs(roots).tolist()
+        upper, lower = [], 0
+        for root, size in zip(roots.tolist(), magnitude):
+            if not (math.isfinite(size) and root.real < 0.0):
+                return invalid
+            if root.imag > _COMPLEX_PAIR_TOLERANCE * size:
+                upper.append((size, root.real))
+            elif root.imag < -_COMPLEX_PAIR_TOLERANCE * size:
+                lower += 1
+        if len(upper) != n or lower != n:
+            return invalid
+        upper.sort(key=lambda pair: pair[0])
+        omega = [size for size, _ in upper]
+        zeta = [-real / size for size, real in upper]
+        columns = _design_columns([-2.0 * real for _, real in upper],
+                                  [size * size for size in omega], self.shape_list)
+        gains = _householder_least_squares(columns, theta[:order - 1].tolist(), math.sqrt,
+                                           lambda test, yes, no: yes if test else no)
+        if not all(math.isfinite(value) for value in gains):
+            return invalid
+        return np.array(omega + zeta + gains), True
+
+
+def _design_columns(linear: list, constant: list, shapes: list[float]) -> list[list]:
+    """Columns of (4.10): W_i(L) times prod_(j != i) (s^2 + linear_j s + constant_j).
+
+    Entries are floats or arrays of the same shape; the operations are the same for both.
+    """
+    n = len(shapes)
+    columns = []
+    for i in range(n):
+        product: list = [1.0]
+        for j in range(n):
+            if j == i:
+                continue
+            grown = product + [0.0, 0.0]
+            for m in range(len(product) - 1, -1, -1):
+                grown[m + 1] = grown[m + 1] + linear[j] * product[m]
+                grown[m + 2] = grown[m + 2] + constant[j] * product[m]
+            product = grown
+        columns.append([shapes[i] * coefficient for coefficient in product])
+    return columns
+
+
+def _householder_least_squares(columns: list[list], right: list, sqrt: Callable,
+                               choose: Callable) -> list:
+    """Least-squares (Moore-Penrose) solution of a small full-rank system by Householder QR.
+
+    ``columns`` are the n columns (m >= n entries each) and ``right`` the m right-hand
+    sides; entries are floats, or arrays to solve many systems at once, with ``sqrt`` and
+    ``choose(test, yes, no)`` to match. The columns are scaled to unit norm first, which
+    leaves the solution unchanged and removes the column-size part of the condition number
+    (about 40 of 6e4 for (4.10)). A rank-deficient system gives non-finite entries.
+    """
+    norms = []
+    for column in columns:
+        total = column[0] * column[0]
+        for value in column[1:]:
+            total = total + value * value
+        norms.append(sqrt(total))
+    a = [[value / norm for value in column] for column, norm in zip(columns, norms)]
+    b = list(right)
+    m, n = len(b), len(a)
+    for j in range(n):
+        total = a[j][j] * a[j][j]
+        for i in range(j + 1, m):
+            total = total + a[j][i] * a[j][i]
+        alpha = choose(a[j][j] >= 0.0, -sqrt(total), sqrt(total))
+        v = [a[j][j] - alpha] + [a[j][i] for i in range(j + 1, m)]
+        vv = v[0] * v[0]
+        for value in v[1:]:
+            vv = vv + value * value
+        for column in a[j:] + [b]:
+            dot = v[0] * column[j]
+            for i in range(j + 1, m):
+                dot = dot + v[i - j] * column[i]
+            projection = 2.0 * dot / vv
+            for i in range(j, m):
+                column[i] = column[i] - projection * v[i - j]
+    solution: list = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        value = b[i]
+        for j in range(i + 1, n):
+            value = value - a[j][i] * solution[j]
+        solution[i] = value / a[i][i]
+    return [value / norm for value, norm in zip(solution, norms)]
+
+
+def extract_modal_parameters(theta: ArrayLike, n_modes: int, filter_pole_rad_s: float = 100.0,
+                             tip_mode_shape_values: ArrayLike | None = None) -> ModalEstimate:
+    """omega_i, zeta_i, b_bar_i of Theta, (4.9)-(4.11) generalised to n modes.
+
+    The roots p of s^(2n) + a_(2n-1) s^(2n-1) + ... + a_0 must form n complex pairs with
+    Re p < 0 and zeta < :data:`MAX_DAMPING_RATIO`; omega_i = |p_i| and zeta_i = -Re p_i /
+    |p_i|, sorted by omega. b_bar is the Moore-Penrose (least-squares) solution of
+    N(s) = sum_i W_i(L) b_bar_i prod_(j != i) (s^2 + 2 zeta_j omega_j s + omega_j^2), which is
+    (4.10)-(4.11) for n = 2. That system is ill-conditioned: condition number 6e4 for the
+    (4.25) modes (3e3 with unit columns), 8e9 for the three modes of (2.116), where rounding
+    alone limits b_bar to about 1e-7.
+
+    Parameters
+    ----------
+    theta : array_like, shape (..., 4n - 1)
+        Parameter vectors in (4.8) order.
+    n_modes : int
+        Number of modes n.
+    filter_pole_rad_s : float
+        lambda of Lambda(s) [rad/s].
+    tip_mode_shape_values : array_like, shape (n,), optional
+        W_i(L), the tip row C_bar of (4.3) [m per modal m]; default 2 (-1)^i.
+
+    Returns
+    -------
+    ModalEstimate
+        With the leading shape of ``theta``; NaN where not valid.
+    """
+    extractor = _ModalExtractor(n_modes, filter_pole_rad_s, tip_mode_shape_values)
+    n = extractor.n_modes
+    values = np.asarray(theta, dtype=float)
+    if values.shape[-1:] != (4 * n - 1,):
+        raise ValueError(f'theta must end in a dimension of {4 * n - 1}, got {values.shape}')
+    lead = values.shape[:-1]
+    with np.errstate(all='ignore'):
+        modal, valid = extractor(values.reshape(-1, 4 * n - 1))
+    return ModalEstimate(
+        natural_frequency=modal[:, :n].reshape(lead + (n,)),
+        damping_ratio=modal[:, n:2 * n].reshape(lead + (n,)),
+        input_gain=modal[:, 2 * n:].reshape(lead + (n,)), valid=valid.reshape(lead))
+
+
+def _eigenvalues(matrices: FloatArray) -> NDArray[np.complex128]:
+    """Batched eigvals; a matrix LAPACK rejects gives NaN instead of failing the batch."""
+    try:
+        return np.linalg.eigvals(matrices).astype(complex)
+    except np.linalg.LinAlgError:
+        if matrices.shape[0] == 1:
+            return np.full(matrices.shape[:2], np.nan + 0j)
+        half = matrices.shape[0] // 2
+        return np.concatenate([_eigenvalues(matrices[:half]), _eigenvalues(matrices[half:])])
+
+
+# ----------------------------------------------------------------------------------------
+# Numerical helpers. Batch and step call the same LAPACK helpers (per-matrix, so a stack of
+# one gives the bits of a stack of many) and the same elementwise operations in the same
+# order, so batch equals repeated step bit for bit. The caller sets np.errstate.
+# ----------------------------------------------------------------------------------------
+
+def _recursion(decay: float, increments: FloatArray, initial: FloatArray) -> FloatArray:
+    """x_k = decay x_(k-1) + increments_k along axis 0, from x_(-1) = initial.
+
+    lfilter's direct form computes increments_k + decay x_(k-1) with the same two roundings
+    as the loop, so both branches give identical bits.
+    """
+    count = increments.shape[0]
+    if count >= _LFILTER_MIN_SAMPLES:
+        out, _ = lfilter([1.0], [1.0, -decay], increments, axis=0,
+                         zi=(decay * initial)[None, ...])
+        return np.asarray(out, dtype=float)
+    out = np.empty_like(increments)
+    state = initial
+    for index in range(count):
+        state = decay * state + increments[index]
+        out[index] = state
+    return out
+
+
+def _held_recursion(decay: float, increments: FloatArray, initial: FloatArray,
+                    hold: NDArray[np.bool_]) -> FloatArray:
+    """:func:`_recursion`, except that x_k = x_(k-1) wherever ``hold`` is set."""
+    if not hold.any():
+        return _recursion(decay, increments, initial)
+    count = increments.shape[0]
+    out = np.empty_like(increments)
+    state = initial
+    start = 0
+    edges = np.flatnonzero(np.diff(hold.astype(np.int8))) + 1
+    for stop in list(edges) + [count]:
+        if hold[start]:
+            out[start:stop] = state
+        else:
+            out[start:stop] = _recursion(decay, increments[start:stop], state)
+            state = out[stop - 1]
+        start = stop
+    return out
+
+
+def _symmetric_lookup(size: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """(rows, cols) of the upper triangle and the (size, size) map from entries to them."""
+    rows, cols = np.triu_indices(size)
+    lookup = np.empty((size, size), dtype=np.intp)
+    lookup[rows, cols] = np.arange(rows.size)
+    lookup[cols, rows] = np.arange(rows.size)
+    return rows, cols, lookup
+
+
+def _solve(matrices: FloatArray, right: FloatArray) -> FloatArray:
+    """Batched solve; exactly singular members give NaN (the batch is split to find them)."""
+    try:
+        return np.linalg.solve(matrices, right)
+    except np.linalg.LinAlgError:
+        if matrices.shape[0] == 1:
+            return np.full(right.shape, np.nan)
+        half = matrices.shape[0] // 2
+        return np.concatenate([_solve(matrices[:half], right[:half]),
+                               _solve(matrices[half:], right[half:])])
+
+
+def _scaled_solve(matrices: FloatArray, right: FloatArray) -> FloatArray:
+    """X = A^-1 B for graded A (K, p, p), B (K, p, r), after Jacobi scaling of A.
+
+    A = D^-1 S D^-1 with D = diag(A)^-1/2, so X = D S^-1 D B. Members with a non-positive or
+    non-finite diagonal give NaN.
+    """
+    diagonal = np.diagonal(matrices, axis1=1, axis2=2)
+    scale = np.where(diagonal > 0.0, 1.0 / np.sqrt(diagonal), np.nan)
+    scaled = matrices * scale[:, :, None] * scale[:, None, :]
+    usable = np.isfinite(scaled).all(axis=(1, 2))
+    if usable.all():
+        return _solve(scaled, right * scale[:, :, None]) * scale[:, :, None]
+    out = np.full(right.shape, np.nan)
+    if usable.any():
+        out[usable] = (_solve(scaled[usable], right[usable] * scale[usable, :, None])
+                       * scale[usable, :, None])
+    return out
+
+
+def _lambda_min(matrices: FloatArray, singular: NDArray[np.bool_]) -> FloatArray:
+    """lambda_min of symmetric positive semi-definite, strongly graded matrices (K, p, p).
+
+    1 / lambda_max(P^-1) with P^-1 = D^-1 S^-1 D^-1, S = D^-1 P D^-1 of unit diagonal: its
+    accuracy follows the condition of S (1.8e5 for Table 4.1), not that of P (1e14), where
+    eigvalsh(P) guarantees only eps ||P|| (3 % of lambda_min(P) there). Returns 0 where P is
+    singular to working
+    precision or marked ``singular`` (known to be rank deficient, such as P_k for k < p after
+    a reset), NaN where P is not finite.
+    """
+    out = np.zeros(matrices.shape[0])
+    finite = np.isfinite(matrices).all(axis=(1, 2))
+    out[~finite] = np.nan
+    diagonal = np.diagonal(matrices, axis1=1, axis2=2)
+    usable = finite & (diagonal > 0.0).all(axis=1) & ~singular
+    if not usable.any():
+        return out
+    scale = 1.0 / np.sqrt(diagonal[usable])
+    outer_scale = scale[:, :, None] * scale[:, None, :]
+    inverse = _inverse(matrices[usable] * outer_scale) * outer_scale
+    inverse = 0.5 * (inverse + np.swapaxes(inverse, 1, 2))
+    good = np.isfinite(inverse).all(axis=(1, 2))
+    largest = np.full(inverse.shape[0], np.inf)
+    if good.any():
+        largest[good] = _symmetric_eigenvalues(inverse[good])[:, -1]
+    value = np.where(largest > 0.0, 1.0 / largest, 0.0)
+    out[usable] = np.where(np.isfinite(value), value, 0.0)
+    return out
+
+
+def _lambda_min_one(matrix: FloatArray, singular: bool) -> float:
+    """:func:`_lambda_min` of one matrix (p, p), with the same operations and LAPACK calls."""
+    diagonal = np.diagonal(matrix)
+    if not np.isfinite(matrix).all():
+        return math.nan
+    if singular or not (diagonal > 0.0).all():
+        return 0.0
+    scale = 1.0 / np.sqrt(diagonal)
+    outer_scale = scale[:, None] * scale[None, :]
+    try:
+        inverse = np.linalg.inv((matrix * outer_scale)[None])[0] * outer_scale
+    except np.linalg.LinAlgError:
+        return 0.0
+    inverse = 0.5 * (inverse + inverse.T)
+    if not np.isfinite(inverse).all():
+        return 0.0
+    try:
+        largest = float(np.linalg.eigvalsh(inverse[None])[0, -1])
+    except np.linalg.LinAlgError:
+        return 0.0
+    value = 1.0 / largest if largest > 0.0 else 0.0
+    return value if math.isfinite(value) else 0.0
+
+
+def _inverse(matrices: FloatArray) -> FloatArray:
+    """Batched inverse; exactly singular members give NaN (the batch is split to find them)."""
+    try:
+        return np.linalg.inv(matrices)
+    except np.linalg.LinAlgError:
+        if matrices.shape[0] == 1:
+            return np.full(matrices.shape, np.nan)
+        half = matrices.shape[0] // 2
+        return np.concatenate([_inverse(matrices[:half]), _inverse(matrices[half:])])
+
+
+def _symmetric_eigenvalues(matrices: FloatArray) -> FloatArray:
+    """Batched eigvalsh; a member LAPACK rejects gives NaN instead of failing the batch."""
+    try:
+        return np.linalg.eigvalsh(matrices)
+    except np.linalg.LinAlgError:
+        if matrices.shape[0] == 1:
+            return np.full(matrices.shape[:2], np.nan)
+        half = matrices.shape[0] // 2
+        return np.concatenate([_symmetric_eigenvalues(matrices[:half]),
+                               _symmetric_eigenvalues(matrices[half:])])
+
+
+def _phi1_step(x: FloatArray, dt: float) -> FloatArray:
+    """dt (1 - e^-x) / x, dt at x = 0 (the exact gradient step factor)."""
+    safe = np.where(x > 1e-8, x, 1.0)
+    return np.where(x > 1e-8, -np.expm1(-safe) / safe, 1.0 - 0.5 * x) * dt
+
+
+# ----------------------------------------------------------------------------------------
+# The filtered regressor (4.7)-(4.8)
+# ----------------------------------------------------------------------------------------
+
+def _chain_discretisation(order: int, pole: float, dt: float,
+                          hold_order: int) -> tuple[FloatArray, FloatArray]:
+    """Exact discretisation of z' = lambda (S - I) z + lambda e_1 v, S the down-shift.
+
+    Returns Phi (order, order) = e^(A dt) and G (order, hold_order + 1): over one step with
+    v(t_(k-1) + sigma dt) = sum_p c_p sigma^p / p!, z_k = Phi z_(k-1) + G c.
+    """
+    h = pole * dt
+    phi = np.zeros((order, order))
+    for lag in range(order):
+        value = math.exp(-h) * h ** lag / math.factorial(lag)
+        phi[np.arange(lag, order), np.arange(order - lag)] = value
+    size = order + hold_order + 1
+    generator = np.zeros((size, size))
+    generator[:order, :order] = h * (np.eye(order, k=-1) - np.eye(order))
+    generator[0, order] = h
+    for power in range(hold_order):
+        generator[order + power, order + power + 1] = 1.0
+    return phi, scipy.linalg.expm(generator)[:order, order:]
+
+
+def _hold_weights(responses: FloatArray, hold_order: int, max_order: int) -> FloatArray:
+    """Weights (order, max_order + 1) of y_k, y_(k-1), ... for a Lagrange hold of hold_order.
+
+    Samples y_(k-j) sit at sigma = 1 - j; [t_(k-1), t_k] is sigma in [0, 1].
+    """
+    nodes = 1.0 - np.arange(hold_order + 1, dtype=float)
+    factorials = np.array([math.factorial(p) for p in range(hold_order + 1)], dtype=float)
+    basis = nodes[:, None] ** np.arange(hold_order + 1)[None, :] / factorials[None, :]
+    weights = np.zeros((responses.shape[0], max_order + 1))
+    weights[:, :hold_order + 1] = responses[:, :hold_order + 1] @ np.linalg.inv(basis)
+    return weights
+
+
+class IORegressor:
+    """The filtered regressor Psi of (4.8) from sampled y and zero-order-hold u.
+
+    Parameters
+    ----------
+    n_modes : int
+        Number of modes n (1..3); Psi has 4n - 1 entries.
+    sample_period_s : float
+        dt [s], > 0.
+    filter_pole_rad_s : float
+        lambda of Lambda(s) = (s + lambda)^(2n) [rad/s], > 0.
+    output_hold_order : int
+        Order of the Lagrange interpolation of y between samples (1 = first-order hold);
+        see the module docstring.
+
+    Attributes
+    ----------
+    channel_names : tuple of str
+        ``psi_u_s{i}`` = s^i/Lambda u [V s^(2n-i)] for i = 2n-2..0, then ``psi_y_s{i}`` =
+        s^i/Lambda y [m s^(2n-i)] for i = 2n-1..0, as Psi in (4.8).
+    filter_coefficients : ndarray
+        [k_(2n-1), ..., k_0] of Lambda(s).
+    rejected_updates : int
+        Samples refused because y or u was not finite, or the filters would overflow;
+        such a sample changes nothing and is not counted as a sample.
+    sample_index : int
+        Index k of the next sample.
+    """
+
+    def __init__(self, n_modes: int, sample_period_s: float, filter_pole_rad_s: float = 100.0,
+                 output_hold_order: int = 3) -> None:
+        self.n_modes = _check_modes(n_modes)
+        self.sample_period_s = _check_positive('sample_period_s', sample_period_s)
+        self.filter_pole_rad_s = _check_positive('filter_pole_rad_s', filter_pole_rad_s)
+        if isinstance(output_hold_order, bool) or output_hold_order not in HOLD_ORDERS:
+            raise ValueError(
+                f'output_hold_order must be one of {HOLD_ORDERS}, got {output_hold_order!r}')
+        self.output_hold_order = int(output_hold_order)
+        n = self.n_modes
+        order = 2 * n
+        self.parameter_count = 4 * n - 1
+        self.channel_names: tuple[str, ...] = tuple(
+            f'psi_u_s{i}' for i in range(order - 2, -1, -1)) + tuple(
+            f'psi_y_s{i}' for i in range(order - 1, -1, -1))
+        self.filter_coefficients = filter_coefficients(n, self.filter_pole_rad_s)
+        phi, responses = _chain_discretisation(
+            order, self.filter_pole_rad_s, self.sample_period_s, self.output_hold_order)
+        self._decay = float(phi[0, 0])
+        self._coupling = [[float(phi[j, m]) for m in range(j)] for j in range(order)]
+        self._input_weights = responses[:, 0].copy()        # ZOH u
+        self._hold_table = np.stack(
+            [np.zeros((order, self.output_hold_order + 1))]
+            + [_hold_weights(responses, o, self.output_hold_order)
+               for o in range(1, self.output_hold_order + 1)])
+        self._hold_lists = self._hold_table.tolist()
+        self._input_list = self._input_weights.tolist()
+        # Psi_i = lambda^(i-2n) sum_m C(i, m) (-1)^(i-m) z_(2n-m), in (4.8) order.
+        pole = self.filter_pole_rad_s
+        terms: list[tuple[int, list[tuple[int, float]]]] = []
+        for chain, top in ((0, order - 2), (1, order - 1)):
+            for i in range(top, -1, -1):
+                terms.append((chain, [
+                    (order - 1 - m, math.comb(i, m) * (-1.0) ** (i - m) * pole ** (i - order))
+                    for m in range(i, -1, -1)]))
+        self._psi_terms = terms
+        self.rejected_updates = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero filters and history; the next sample is k = 0."""
+        self._chain = np.zeros((2, 2 * self.n_modes))
+        self._history = np.zeros(self.output_hold_order)     # y_(k-m), ..., y_(k-1)
+        self._psi = np.zeros(self.parameter_count)
+        self.sample_index = 0
+
+    @property
+    def regressor(self) -> FloatArray:
+        """Psi at the last accepted sample (zeros before k = 1)."""
+        return self._psi.copy()
+
+    def _regressors(self, chain: FloatArray) -> FloatArray:
+        """Psi (N, 4n - 1) from chain states (N, 2, 2n)."""
+        out = np.empty((chain.shape[0], self.parameter_count))
+        for column, (which, terms) in enumerate(self._psi_terms):
+            index, coefficient = terms[0]
+            value = coefficient * chain[:, which, index]
+            for index, coefficient in terms[1:]:
+                value = value + coefficient * chain[:, which, index]
+            out[:, column] = value
+        return out
+
+    def _propagate(self, y: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Chain states (N, 2, 2n) and Psi (N, p) for finite samples with index >= 1."""
+        count = y.size
+        hold = self.output_hold_order
+        padded = np.concatenate([self._history, y])          # y_k at padded[hold + k]
+        orders = np.minimum(self.sample_index + np.arange(count), hold)
+        weights = self._hold_table[orders]                    # (N, 2n, hold + 1)
+        drive_y = weights[:, :, 0] * padded[hold:, None]
+        for lag in range(1, hold + 1):
+            drive_y = drive_y + weights[:, :, lag] * padded[hold - lag:hold - lag + count, None]
+        drive_u = self._input_weights[None, :] * u[:, None]
+        chain = np.empty((count, 2, 2 * self.n_modes))
+        for j in range(2 * self.n_modes):
+            drive = np.stack([drive_u[:, j], drive_y[:, j]], axis=1)
+            if j:
+                inner = None
+                for m, coupling in enumerate(self._coupling[j]):
+                    previous = np.concatenate([self._chain[None, :, m], chain[:-1, :, m]])
+                    term = coupling * previous
+                    inner = term if inner is None else inner + term
+                drive = inner + drive
+            chain[:, :, j] = _recursion(self._decay, drive, self._chain[:, j])
+        return chain, self._regressors(chain)
+
+    def _propagate_one(self, y: float, u: float) -> tuple[FloatArray, FloatArray]:
+        """:meth:`_propagate` for one sample in Python floats, with the same operations."""
+        hold = self.output_hold_order
+        weights = self._hold_lists[min(self.sample_index, hold)]
+        lagged = [y] + self._history[::-1].tolist()          # y_k, y_(k-1), ...
+        old = self._chain.tolist()
+        new = [[0.0] * (2 * self.n_modes), [0.0] * (2 * self.n_modes)]
+        for j in range(2 * self.n_modes):
+            row = weights[j]
+            drive_y = row[0] * lagged[0]
+            for lag in range(1, hold + 1):
+                drive_y = drive_y + row[lag] * lagged[lag]
+            drives = (self._input_list[j] * u, drive_y)
+            for which in (0, 1):
+                drive = drives[which]
+                if j:
+                    inner = 0.0
+                    for m, coupling in enumerate(self._coupling[j]):
+                        term = coupling * old[which][m]
+                        inner = term if m == 0 else inner + term
+                    drive = inner + drive
+                new[which][j] = self._decay * old[which][j] + drive
+        psi = [0.0] * self.parameter_count
+        for column, (which, terms) in enumerate(self._psi_terms):
+            index, coefficient = terms[0]
+            value = coefficient * new[which][index]
+            for index, coefficient in terms[1:]:
+                value = value + coefficient * new[which][index]
+            psi[column] = value
+        return np.array(new), np.array(psi)
+
+    def _commit(self, y: FloatArray, chain: FloatArray, psi: FloatArray) -> None:
+        """Accept the samples y of a propagation, with their last chain state and Psi."""
+        if y.size == 0:
+            return
+        hold = self.output_hold_order
+        self._history = np.concatenate([self._history, y])[-hold:]
+        self._chain = chain[-1].copy()
+        self._psi = psi[-1].copy()
+        self.sample_index += y.size
+
+    def _first(self, y: float) -> None:
+        """Sample k = 0: nothing is advanced, y_0 enters the history."""
+        self._history = np.concatenate([self._history, [y]])[-self.output_hold_order:]
+        self.sample_index = 1
+
+    def step(self, y: float, u: float) -> FloatArray:
+        """Psi_k (4n - 1,) for y_k [m] and the voltage u [V] held over [t_(k-1), t_k)."""
+        y, u = float(y), float(u)
+        if not (math.isfinite(y) and math.isfinite(u)):
+            self.rejected_updates += 1
+            return self._psi.copy()
+        if self.sample_index == 0:
+            self._first(y)
+            return self._psi.copy()
+        with np.errstate(all='ignore'):
+            chain, psi = self._propagate_one(y, u)
+        if not (np.isfinite(psi).all() and np.isfinite(chain).all()):
+            self.rejected_updates += 1
+            return self._psi.copy()
+        self._commit(np.array([y]), chain[None], psi[None])
+        return psi
+
+    def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
+        """Psi (N, 4n - 1) for samples y (N,) [m] and u (N,) [V]; equal to repeated step."""
+        ys, us = _pair(y, u)
+        out = np.empty((ys.size, self.parameter_count))
+        start = 0
+        while start < ys.size:
+            if not (math.isfinite(ys[start]) and math.isfinite(us[start])):
+                self.rejected_updates += 1
+                out[start] = self._psi
+                start += 1
+                continue
+            if self.sample_index == 0:
+                self._first(float(ys[start]))
+                out[start] = self._psi
+                start += 1
+                continue
+            stop = _finite_run_end(ys, us, start)
+            with np.errstate(all='ignore'):
+                chain, psi = self._propagate(ys[start:stop], us[start:stop])
+            bad = ~(np.isfinite(psi).all(axis=1) & np.isfinite(chain).all(axis=(1, 2)))
+            accepted = int(np.argmax(bad)) if bad.any() else stop - start
+            self._commit(ys[start:start + accepted], chain[:accepted], psi[:accepted])
+            out[start:start + accepted] = psi[:accepted]
+            start += accepted
+            if start < stop:
+                self.rejected_updates += 1
+                out[start] = self._psi
+                start += 1
+        return out
+
+
+def _pair(y: ArrayLike, u: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """y and u as float arrays of the same length N."""
+    ys = np.asarray(y, dtype=float).reshape(-1)
+    us = np.asarray(u, dtype=float).reshape(-1)
+    if ys.shape != us.shape:
+        raise ValueError(f'y and u must have the same length, got {ys.size} and {us.size}')
+    return ys, us
+
+
+def _finite_run_end(ys: FloatArray, us: FloatArray, start: int) -> int:
+    """End of the run of finite (y, u) samples that begins at ``start``."""
+    finite = np.isfinite(ys[start:]) & np.isfinite(us[start:])
+    return start + (int(np.argmin(finite)) if not np.all(finite) else finite.size)
+
+
+# ----------------------------------------------------------------------------------------
+# Gains and settings
+# ----------------------------------------------------------------------------------------
+
+def _positive_vector(name: str, values: object, allow_scalar: bool = False
+                     ) -> tuple[float, ...]:
+    if allow_scalar and isinstance(values, (int, float, np.floating, np.integer)) and not (
+            isinstance(values, bool)):
+        items: tuple[float, ...] = (float(values),)
+    else:
+        try:
+            items = tuple(float(v) for v in values)  # type: ignore[union-attr]
+        except (TypeError, ValueError):
+            raise ValueError(f'{name} must be a sequence of finite numbers > 0, '
+                             f'got {values!r}') from None
+    if not items or not all(math.isfinite(v) and v > 0.0 for v in items):
+        raise ValueError(f'{name} must hold finite numbers > 0, got {values!r}')
+    return items
+
+
+def _all_finite(values: object) -> bool:
+    """Whether ``values`` is a sequence of finite numbers."""
+    try:
+        return all(math.isfinite(float(v)) for v in values)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        return False
+
+
+@dataclass(frozen=True)
+class AdaptiveGains:
+    """Gains of the adaptive law (4.12)-(4.20).
+
+    Attributes
+    ----------
+    adaptation_gain : float or tuple of float
+        Gamma of (4.20) [1/s]: a scalar or one value per parameter (diagonal), > 0.
+    initial_gain : tuple of float
+        diag H(0) of (4.16), one value per parameter, > 0 [inverse units of P: mixed].
+    gain_forgetting_rate_per_s : float
+        gamma of (4.16) [1/s], >= 0.
+    """
+
+    adaptation_gain: float | tuple[float, ...]
+    initial_gain: tuple[float, ...]
+    gain_forgetting_rate_per_s: float
+
+    def __post_init__(self) -> None:
+        _positive_vector('adaptation_gain', self.adaptation_gain, allow_scalar=True)
+        _positive_vector('initial_gain', self.initial_gain)
+        rate = self.gain_forgetting_rate_per_s
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate >= 0.0):
+            raise ValueError(f'gain_forgetting_rate_per_s must be finite and >= 0, got {rate!r}')
+
+
+@dataclass(frozen=True)
+class GradientGains:
+    """Gain of the gradient law (4.26).
+
+    Attributes
+    ----------
+    adaptation_gain : tuple of float
+        diag Gamma1, one value per parameter, > 0 [Theta_i / (m s Psi_i): mixed units].
+    """
+
+    adaptation_gain: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        _positive_vector('adaptation_gain', self.adaptation_gain)
+
+
+@dataclass(frozen=True)
+class LeastSquaresGains:
+    """Initial covariance of the least-squares law (4.27).
+
+    Attributes
+    ----------
+    initial_covariance : tuple of float
+        diag Gamma2(0), one value per parameter, > 0 [mixed units].
+    """
+
+    initial_covariance: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        _positive_vector('initial_covariance', self.initial_covariance)
+
+
+MethodGains = AdaptiveGains | GradientGains | LeastSquaresGains
+
+_GAIN_TYPES: dict[str, type] = {
+    'adaptive': AdaptiveGains, 'gradient': GradientGains, 'ls': LeastSquaresGains}
+
+
+def thesis_gains(method: str, n_modes: int) -> MethodGains:
+    """The thesis's gains: Section 4.4.1 (Table 4.1) for n = 2, Section 4.4.2 for n = 1.
+
+    Raises
+    ------
+    ValueError
+        For a method or number of modes the thesis gives no gains for (gradient and least
+        squares with n = 1; n = 3).
+    """
+    if method not in METHODS:
+        raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
+    n = _check_modes(n_modes)
+    if n == 2 and method == 'adaptive':
+        return AdaptiveGains(adaptation_gain=80.0,
+                             initial_gain=tuple(1e22 * v for v in (1, 1, 10, 10, 10, 10, 10)),
+                             gain_forgetting_rate_per_s=0.1)
+    if n == 2 and method == 'gradient':
+        return GradientGains(adaptation_gain=(2e11, 2e15, 6e19, 3e12, 2e17, 7e18, 4e23))
+    if n == 2 and method == 'ls':
+        return LeastSquaresGains(
+            initial_covariance=tuple(1e23 * v for v in (1, 1, 1, 10, 10, 10, 10)))
+    if n == 1 and method == 'adaptive':
+        return AdaptiveGains(adaptation_gain=(10.0, 10.0, 100.0),
+                             initial_gain=(1e21, 1e21, 1e23), gain_forgetting_rate_per_s=0.1)
+    raise ValueError(f'the thesis gives no {method} gains for n_modes = {n}; pass gains')
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Settings shared by the three laws.
+
+    Attributes
+    ----------
+    forgetting_rate_per_s : float
+        l of (4.12) [1/s], >= 0: the memory of P and Q (adaptive law and PE monitor).
+    initial_parameters : tuple of float or None
+        Theta_hat(0) in (4.8) order; None: zeros (the thesis does not give it).
+    output_hold_order : int
+        Lagrange order of the output interpolation, one of :data:`HOLD_ORDERS`.
+    freeze_threshold : float
+        Adaptation is frozen while the excitation level is below this [units of P], >= 0;
+        0 never freezes.
+    monitor_forgetting_rate_per_s : float or None
+        None: the excitation level is lambda_min(P) (Lemma 4.1). Otherwise the forgetting
+        rate [1/s], > 0, of a separate monitor matrix E' = -l_m E + Psi Psi^T.
+    tip_mode_shape_values : tuple of float or None
+        W_i(L) of C_bar (4.3) for the b_bar extraction; None: 2 (-1)^i.
+    """
+
+    forgetting_rate_per_s: float = 0.01
+    initial_parameters: tuple[float, ...] | None = None
+    output_hold_order: int = 3
+    freeze_threshold: float = 0.0
+    monitor_forgetting_rate_per_s: float | None = None
+    tip_mode_shape_values: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        rate = self.forgetting_rate_per_s
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate >= 0.0):
+            raise ValueError(f'forgetting_rate_per_s must be finite and >= 0, got {rate!r}')
+        if self.initial_parameters is not None and not _all_finite(self.initial_parameters):
+            raise ValueError(
+                f'initial_parameters must be finite numbers, got {self.initial_parameters!r}')
+        if isinstance(self.output_hold_order, bool) or (
+                self.output_hold_order not in HOLD_ORDERS):
+            raise ValueError(f'output_hold_order must be one of {HOLD_ORDERS}, '
+                             f'got {self.output_hold_order!r}')
+        threshold = self.freeze_threshold
+        if not (isinstance(threshold, (int, float)) and math.isfinite(threshold)
+                and threshold >= 0.0):
+            raise ValueError(f'freeze_threshold must be finite and >= 0, got {threshold!r}')
+        monitor = self.monitor_forgetting_rate_per_s
+        if monitor is not None and not (isinstance(monitor, (int, float))
+                                        and math.isfinite(monitor) and monitor > 0.0):
+            raise ValueError(
+                f'monitor_forgetting_rate_per_s must be None or finite and > 0, got {monitor!r}')
+        shapes = self.tip_mode_shape_values
+        if shapes is not None and not (_all_finite(shapes) and all(float(v) != 0.0
+                                                                   for v in shapes)):
+            raise ValueError(
+                f'tip_mode_shape_values must be finite and non-zero, got {shapes!r}')
+
+
+# ----------------------------------------------------------------------------------------
+# The estimator
+# ----------------------------------------------------------------------------------------
+
+class MultiModeEstimator:
+    """Online estimate of Theta of (4.8) and of omega_i, zeta_i, b_bar_i, Ch. 4.
+
+    Parameters
+    ----------
+    n_modes : int
+        Number of modes n, 1..3.
+    sample_period_s : float
+        dt [s], > 0.
+    filter_pole_rad_s : float
+        lambda of Lambda(s) = (s + lambda)^(2n) [rad/s], > 0; 100 in Section 4.4.1.
+    method : str
+        ``'adaptive'`` (4.20), ``'gradient'`` (4.26) or ``'ls'`` (4.27).
+    gains : AdaptiveGains, GradientGains or LeastSquaresGains, optional
+        Of the type that matches ``method``; None: :func:`thesis_gains`.
+    settings : EstimatorSettings
+        l, Theta_hat(0), output hold, freezing policy, W_i(L).
+
+    Attributes
+    ----------
+    channel_names : tuple of str
+        Theta_hat in (4.8) order (:func:`parameter_names`), then ``omega{i}_rad_per_s``,
+        ``zeta{i}``, ``b_bar{i}_m_per_s2_V`` for i = 1..n, then ``lambda_min_P``
+        (lambda_min(P) of (4.12), units of P), ``excitation_level`` (the monitored
+        lambda_min, equal to lambda_min_P unless a separate monitor rate is set),
+        ``modal_valid`` (1 or 0) and ``adaptation_frozen`` (1 or 0).
+    modal_valid : bool
+        Whether the last extraction succeeded; if not, the modal channels repeat the last
+        valid values (zeros before the first).
+    frozen : bool
+        Whether adaptation was frozen at the last sample.
+    lambda_min_p : float
+        lambda_min(P) after the last accepted sample.
+    excitation_level : float
+        The monitored lambda_min after the last accepted sample.
+    rejected_updates : int
+        Samples refused (non-finite y or u, or filters that would overflow: nothing changes,
+        the sample is dropped) plus parameter updates refused (non-finite Theta_hat: the
+        previous Theta_hat is kept). Not cleared by :meth:`reset`.
+    """
+
+    def __init__(self, n_modes: int, sample_period_s: float, filter_pole_rad_s: float = 100.0,
+                 method: str = 'adaptive', gains: MethodGains | None = None,
+                 settings: EstimatorSettings = EstimatorSettings()) -> None:
+        n = _check_modes(n_modes)
+        if method not in METHODS:
+            raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
+        if not isinstance(settings, EstimatorSettings):
+            raise ValueError(
+                f'settings must be an EstimatorSettings, got {type(settings).__name__}')
+        self.n_modes = n
+        self.method = method
+        self.settings = settings
+        self.regressor = IORegressor(n, sample_period_s, filter_pole_rad_s,
+                                     settings.output_hold_order)
+        self.sample_period_s = self.regressor.sample_period_s
+        self.filter_pole_rad_s = self.regressor.filter_pole_rad_s
+        p = self.parameter_count = 4 * n - 1
+        if gains is None:
+            gains = thesis_gains(method, n)
+        expected = _GAIN_TYPES[method]
+        if not isinstance(gains, expected):
+            raise ValueError(f'gains must be a {expected.__name__} for method {method!r}, '
+                             f'got {type(gains).__name__}')
+        self.gains = gains
+        dt = self.sample_period_s
+        self._initial_inverse = np.zeros(p)
+        if isinstance(gains, AdaptiveGains):
+            gamma = _positive_vector('gains.adaptation_gain', gains.adaptation_gain,
+                                     allow_scalar=True)
+            if len(gamma) not in (1, p):
+                raise ValueError(
+                    f'gains.adaptation_gain needs 1 or {p} entries, got {len(gamma)}')
+            self._inverse_adaptation = 1.0 / np.broadcast_to(np.array(gamma), (p,)).copy()
+            self._initial_inverse = 1.0 / self._vector('gains.initial_gain',
+                                                       gains.initial_gain)
+            self._gain_decay = math.exp(-gains.gain_forgetting_rate_per_s * dt)
+        elif isinstance(gains, GradientGains):
+            self._gradient_gain = self._vector('gains.adaptation_gain', gains.adaptation_gain)
+            self._gradient_list = self._gradient_gain.tolist()
+        else:
+            self._initial_inverse = 1.0 / self._vector('gains.initial_covariance',
+                                                       gains.initial_covariance)
+        if settings.initial_parameters is None:
+            self._initial_parameters = np.zeros(p)
+        else:
+            self._initial_parameters = np.array(settings.initial_parameters, dtype=float)
+            if self._initial_parameters.shape != (p,):
+                raise ValueError(f'settings.initial_parameters needs {p} entries, '
+                                 f'got {self._initial_parameters.size}')
+        shapes = settings.tip_mode_shape_values
+        if shapes is not None and len(shapes) != n:
+            raise ValueError(
+                f'settings.tip_mode_shape_values needs {n} entries, got {len(shapes)}')
+        self._extractor = _ModalExtractor(n, self.filter_pole_rad_s, shapes)
+        self._forget = math.exp(-settings.forgetting_rate_per_s * dt)
+        monitor = settings.monitor_forgetting_rate_per_s
+        self._monitor_decay = None if monitor is None else math.exp(-monitor * dt)
+        self._half_dt = 0.5 * dt
+        self._rows, self._cols, self._lookup = _symmetric_lookup(p)
+        self._tri = self._rows.size
+        self.channel_names: tuple[str, ...] = (
+            parameter_names(n)
+            + tuple(f'omega{i}_rad_per_s' for i in range(1, n + 1))
+            + tuple(f'zeta{i}' for i in range(1, n + 1))
+            + tuple(f'b_bar{i}_m_per_s2_V' for i in range(1, n + 1))
+            + ('lambda_min_P', 'excitation_level', 'modal_valid', 'adaptation_frozen'))
+        self.rejected_updates = 0
+        self._theta = self._initial_parameters.copy()
+        self._modal = np.zeros(3 * n)
+        self.modal_valid = False
+        self.reset()
+
+    def _vector(self, name: str, values: tuple[float, ...]) -> FloatArray:
+        items = np.array(_positive_vector(name, values))
+        if items.shape != (self.parameter_count,):
+            raise ValueError(f'{name} needs {self.parameter_count} entries, got {items.size}')
+        return items
+
+    # -- state ---------------------------------------------------------------------------
+
+    def reset(self, keep_parameters: bool = False) -> None:
+        """Restart at k = 0: zero filters, P = Q = 0, H^-1 = H(0)^-1, Gamma2^-1 = Gamma2(0)^-1.
+
+        Parameters
+        ----------
+        keep_parameters : bool
+            Keep Theta_hat and the last valid modal values instead of restoring Theta_hat(0);
+            the least-squares prior is then centred on the kept Theta_hat.
+        """
+        p = self.parameter_count
+        self.regressor.reset()
+        if not keep_parameters:
+            self._theta = self._initial_parameters.copy()
+            self._modal = np.zeros(3 * self.n_modes)
+            self.modal_valid = False
+        self._outer = np.zeros(self._tri)          # Psi Psi^T at the last sample (triangle)
+        self._cross = np.zeros(p)                  # Psi y at the last sample
+        self._p = np.zeros(self._tri)
+        self._q = np.zeros(p)
+        self._monitor = np.zeros(self._tri)
+        self._inverse = np.zeros(self._tri)        # H^-1 (adaptive) or Gamma2^-1 (ls)
+        self._inverse[self._rows == self._cols] = self._initial_inverse
+        self._ls_vector = self._initial_inverse * self._theta    # Gamma2^-1 Theta_hat (ls)
+        self.lambda_min_p = 0.0
+        self.excitation_level = 0.0
+        self.frozen = bool(0.0 < self.settings.freeze_threshold)
+        with np.errstate(all='ignore'):
+            modal, valid = self._extractor(self._theta[None, :])
+        if valid[0]:
+            self._modal = modal[0]
+            self.modal_valid = True
+        self._output = self._assemble(
+            self._theta[None, :], self._modal[None, :], np.zeros(1), np.zeros(1),
+            np.array([self.modal_valid]), np.array([self.frozen]))[0]
+
+    @property
+    def sample_index(self) -> int:
+        """Index k of the next sample."""
+        return self.regressor.sample_index
+
+    @property
+    def parameters(self) -> FloatArray:
+        """Theta_hat (4n - 1,) in (4.8) order."""
+        return self._theta.copy()
+
+    @property
+    def auxiliary_matrices(self) -> tuple[FloatArray, FloatArray]:
+        """(P, Q) of (4.12) after the last accepted sample."""
+        return self._p[self._lookup], self._q.copy()
+
+    @property
+    def inverse_gain(self) -> FloatArray | None:
+        """H^-1 of (4.18) (adaptive), Gamma2^-1 of (4.27) (ls), None (gradient)."""
+        if self.method == 'gradient':
+            return None
+        return self._inverse[self._lookup]
+
+    @property
+    def output(self) -> FloatArray:
+        """The last published vector (see :attr:`channel_names`)."""
+        return self._output.copy()
+
+    # -- shared pieces -------------------------------------------------------------------
+
+    def _assemble(self, theta: FloatArray, modal: FloatArray, lambda_p: FloatArray,
+                  level: FloatArray, valid: NDArray[np.bool_],
+                  frozen: NDArray[np.bool_]) -> FloatArray:
+        return np.concatenate([theta, modal, lambda_p[:, None], level[:, None],
+                               valid[:, None].astype(float), frozen[:, None].astype(float)],
+                              axis=1)
+
+    def _levels(self, p_tri: FloatArray, monitor: FloatArray | None,
+                indices: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+        """lambda_min(P) and the monitored level at samples of these indices."""
+        singular = indices < self.parameter_count     # P_k sums k rank-one terms
+        lambda_p = _lambda_min(p_tri[:, self._lookup], singular)
+        if monitor is None:
+            return lambda_p, lambda_p
+        return lambda_p, _lambda_min(monitor[:, self._lookup], singular)
+
+    def _adaptive_solution(self, inverse: FloatArray, p_tri: FloatArray,
+                           q_vec: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(T, d) (K, p, p), (K, p): backward Euler of (4.20), Theta_k = T Theta_(k-1) + d.
+
+        (H^-1 Gamma^-1 + dt P) Theta_k = H^-1 Gamma^-1 Theta_(k-1) + dt Q with H, P, Q at t_k.
+        """
+        p = self.parameter_count
+        dt = self.sample_period_s
+        weighted = inverse[:, self._lookup] * self._inverse_adaptation[None, None, :]
+        system = weighted + dt * p_tri[:, self._lookup]
+        right = np.concatenate([weighted, (dt * q_vec)[:, :, None]], axis=2)
+        solution = _scaled_solve(system, right)
+        return (np.ascontiguousarray(solution[:, :, :p]),
+                np.ascontiguousarray(solution[:, :, p]))
+
+    def _ls_solution(self, inverse: FloatArray, ls_vector: FloatArray) -> FloatArray:
+        """Theta_hat (K, p) = (Gamma2^-1)^-1 (Gamma2^-1 Theta_hat), the exact (4.27)."""
+        return _scaled_solve(inverse[:, self._lookup], ls_vector[:, :, None])[:, :, 0]
+
+    def _first(self, y: float) -> FloatArray:
+        """Sample k = 0: nothing advances."""
+        self.regressor._first(y)
+        return self._output.copy()
+
+    # -- one sample ----------------------------------------------------------------------
+
+    def _advance_one(self, y: float, u: float) -> FloatArray | None:
+        """One finite sample of index >= 1, with the operations of :meth:`_advance`.
+
+        Returns the published vector, or None if the sample is refused (nothing changed).
+        """
+        chain, psi = self.regressor._propagate_one(y, u)
+        half, forget = self._half_dt, self._forget
+        outer = psi[self._rows] * psi[self._cols]
+        cross = psi * y
+        p_tri = forget * self._p + half * (forget * self._outer + outer)
+        q_vec = forget * self._q + half * (forget * self._cross + cross)
+        checks = [psi, chain, p_tri, q_vec]
+        monitor = None
+        if self._monitor_decay is not None:
+            decay = self._monitor_decay
+            monitor = decay * self._monitor + half * (decay * self._outer + outer)
+            checks.append(monitor)
+        # The level decides the freeze before the held memories are advanced.
+        singular = self.sample_index < self.parameter_count
+        lambda_p = _lambda_min_one(p_tri[self._lookup], singular)
+        level = lambda_p if monitor is None else _lambda_min_one(monitor[self._lookup],
+                                                                 singular)
+        frozen = bool(level < self.settings.freeze_threshold)
+        inverse = self._inverse
+        ls_vector = self._ls_vector
+        if not frozen and self.method == 'adaptive':
+            decay = self._gain_decay
+            inverse = decay * self._inverse + half * (decay * self._outer + outer)
+        elif not frozen and self.method == 'ls':
+            inverse = 1.0 * self._inverse + half * (self._outer + outer)
+            ls_vector = 1.0 * self._ls_vector + half * (self._cross + cross)
+        checks += [inverse, ls_vector]
+        if not np.isfinite(np.concatenate([item.ravel() for item in checks])).all():
+            return None
+        theta = self._theta
+        if not frozen:
+            if self.method == 'adaptive':
+                transition, offset = self._adaptive_solution(inverse[None], p_tri[None],
+                                                             q_vec[None])
+                candidate = transition[0] @ theta + offset[0]
+            elif self.method == 'gradient':
+                stiffness = 0.0
+                for gain, value in zip(self._gradient_list, psi.tolist()):
+                    stiffness = stiffness + gain * value * value
+                factor = _phi1_step(np.array([stiffness * self.sample_period_s]),
+                                    self.sample_period_s)
+                direction = self._gradient_gain * psi * factor[0]
+                candidate = theta + direction * (y - psi @ theta)
+            else:
+                candidate = self._ls_solution(inverse[None], ls_vector[None])[0]
+            if np.isfinite(candidate).all():
+                theta = candidate
+            else:
+                self.rejected_updates += 1
+        modal, valid = self._extractor.one(theta)
+        carried = modal if valid else self._modal
+        output = np.concatenate([theta, carried, [lambda_p, level, float(valid), float(frozen)]])
+        self.regressor._commit(np.array([y]), chain[None], psi[None])
+        self._outer, self._cross, self._p, self._q = outer, cross, p_tri, q_vec
+        if monitor is not None:
+            self._monitor = monitor
+        self._inverse, self._ls_vector = inverse, ls_vector
+        self._theta = theta.copy()
+        self._modal = carried.copy()
+        self.modal_valid = valid
+        self.frozen = frozen
+        self.lambda_min_p = lambda_p
+        self.excitation_level = level
+        self._output = output
+        return output.copy()
+
+    # -- many samples --------------------------------------------------------------------
+
+    def _advance(self, ys: FloatArray, us: FloatArray) -> tuple[FloatArray, int]:
+        """Process finite samples of index >= 1. Returns (outputs, accepted count).
+
+        Stops before the first sample whose filters or matrices would not be finite.
+        """
+        count = ys.size
+        half, forget = self._half_dt, self._forget
+        chain, psi = self.regressor._propagate(ys, us)
+        outer = psi[:, self._rows] * psi[:, self._cols]
+        cross = psi * ys[:, None]
+        outer_prev = np.concatenate([self._outer[None, :], outer[:-1]])
+        cross_prev = np.concatenate([self._cross[None, :], cross[:-1]])
+        p_tri = _recursion(forget, half * (forget * outer_prev + outer), self._p)
+        q_vec = _recursion(forget, half * (forget * cross_prev + cross), self._q)
+        monitor = None
+        if self._monitor_decay is not None:
+            decay = self._monitor_decay
+            monitor = _recursion(decay, half * (decay * outer_prev + outer), self._monitor)
+        indices = self.sample_index + np.arange(count)
+        lambda_p, level = self._levels(p_tri, monitor, indices)
+        frozen = level < self.settings.freeze_threshold
+        inverse = ls_vector = None
+        if self.method == 'adaptive':
+            decay = self._gain_decay
+            inverse = _held_recursion(decay, half * (decay * outer_prev + outer),
+                                      self._inverse, frozen)
+        elif self.method == 'ls':
+            inverse = _held_recursion(1.0, half * (outer_prev + outer), self._inverse, frozen)
+            ls_vector = _held_recursion(1.0, half * (cross_prev + cross), self._ls_vector,
+                                        frozen)
+        finite = (np.isfinite(psi).all(axis=1) & np.isfinite(chain).all(axis=(1, 2))
+                  & np.isfinite(p_tri).all(axis=1) & np.isfinite(q_vec).all(axis=1))
+        for item in (monitor, inverse, ls_vector):
+            if item is not None:
+                finite &= np.isfinite(item).all(axis=1)
+        accepted = int(np.argmin(finite)) if not finite.all() else count
+        if accepted == 0:
+            return np.empty((0, len(self.channel_names))), 0
+        if accepted < count:
+            cut = slice(0, accepted)
+            ys, psi, chain, frozen = ys[cut], psi[cut], chain[cut], frozen[cut]
+            outer, cross, p_tri, q_vec = outer[cut], cross[cut], p_tri[cut], q_vec[cut]
+            lambda_p, level = lambda_p[cut], level[cut]
+            monitor = None if monitor is None else monitor[cut]
+            inverse = None if inverse is None else inverse[cut]
+            ls_vector = None if ls_vector is None else ls_vector[cut]
+        theta = self._parameter_sequence(ys, psi, p_tri, q_vec, frozen, inverse, ls_vector)
+        modal, valid = self._extractor(theta)
+        # Invalid extractions repeat the last valid values (zeros before the first).
+        last = np.maximum.accumulate(np.where(valid, np.arange(accepted), -1))
+        carried = np.where((last >= 0)[:, None], modal[np.maximum(last, 0)], self._modal[None])
+        outputs = self._assemble(theta, carried, lambda_p, level, valid, frozen)
+        self.regressor._commit(ys, chain, psi)
+        self._outer, self._cross = outer[-1].copy(), cross[-1].copy()
+        self._p, self._q = p_tri[-1].copy(), q_vec[-1].copy()
+        if monitor is not None:
+            self._monitor = monitor[-1].copy()
+        if inverse is not None:
+            self._inverse = inverse[-1].copy()
+        if ls_vector is not None:
+            self._ls_vector = ls_vector[-1].copy()
+        self._theta = theta[-1].copy()
+        self._modal = carried[-1].copy()
+        self.modal_valid = bool(valid[-1])
+        self.frozen = bool(frozen[-1])
+        self.lambda_min_p = float(lambda_p[-1])
+        self.excitation_level = float(level[-1])
+        self._output = outputs[-1].copy()
+        return outputs, accepted
+
+    def _parameter_sequence(self, ys: FloatArray, psi: FloatArray, p_tri: FloatArray,
+                            q_vec: FloatArray, frozen: NDArray[np.bool_],
+                            inverse: FloatArray | None,
+                            ls_vector: FloatArray | None) -> FloatArray:
+        """Theta_hat at every sample (N, p); refused updates keep the previous value."""
+        count, p = psi.shape
+        active = np.flatnonzero(~frozen)
+        if self.method == 'adaptive':
+            assert inverse is not None
+            transition = np.full((count, p, p), np.nan)
+            offset = np.full((count, p), np.nan)
+            if active.size:
+                transition[active], offset[active] = self._adaptive_solution(
+                    inverse[active], p_tri[active], q_vec[active])
+
+            def update(k: int, current: FloatArray) -> FloatArray:
+                return transition[k] @ current + offset[k]
+        elif self.method == 'gradient':
+            gain = self._gradient_gain
+            stiffness = np.zeros(count)
+            for i in range(p):
+                stiffness = stiffness + gain[i] * psi[:, i] * psi[:, i]
+            factor = _phi1_step(stiffness * self.sample_period_s, self.sample_period_s)
+            direction = gain[None, :] * psi * factor[:, None]
+
+            def update(k: int, current: FloatArray) -> FloatArray:
+                return current + direction[k] * (ys[k] - psi[k] @ current)
+        else:
+            assert inverse is not None and ls_vector is not None
+            solved = np.full((count, p), np.nan)
+            if active.size:
+                solved[active] = self._ls_solution(inverse[active], ls_vector[active])
+
+            def update(k: int, current: FloatArray) -> FloatArray:
+                return solved[k]
+        theta = np.empty((count, p))
+        current = self._theta
+        for k in range(count):
+            if not frozen[k]:
+                current = update(k, current)
+            theta[k] = current
+        bad = ~np.isfinite(theta).all(axis=1)
+        if bad.any():
+            # Redo from the first non-finite row, refusing non-finite updates one by one.
+            first = int(np.argmax(bad))
+            current = theta[first - 1] if first else self._theta
+            for k in range(first, count):
+                if not frozen[k]:
+                    candidate = update(k, current)
+                    if np.isfinite(candidate).all():
+                        current = candidate
+                    else:
+                        self.rejected_updates += 1
+                theta[k] = current
+        return theta
+
+    # -- public streaming interface ------------------------------------------------------
+
+    def step(self, y: float, u: float) -> FloatArray:
+        """Process sample k and return the published vector (see :attr:`channel_names`).
+
+        Parameters
+        ----------
+        y : float
+            Tip displacement y_k [m] at t_k.
+        u : float
+            Piezo voltage [V] held over [t_(k-1), t_k) (unused at k = 0).
+        """
+        y, u = float(y), float(u)
+        if not (math.isfinite(y) and math.isfinite(u)):
+            self.rejected_updates += 1
+            return self._output.copy()
+        if self.sample_index == 0:
+            return self._first(y)
+        with np.errstate(all='ignore'):
+            output = self._advance_one(y, u)
+        if output is None:
+            self.rejected_updates += 1
+            return self._output.copy()
+        return output
+
+    def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
+        """Outputs (N, len(channel_names)) for samples y (N,) [m], u (N,) [V].
+
+        Equal to calling :meth:`step` on each sample in turn.
+        """
+        ys, us = _pair(y, u)
+        out = np.empty((ys.size, len(self.channel_names)))
+        start = 0
+        while start < ys.size:
+            if not (math.isfinite(ys[start]) and math.isfinite(us[start])):
+                self.rejected_updates += 1
+                out[start] = self._output
+                start += 1
+                continue
+            if self.sample_index == 0:
+                out[start] = self._first(float(ys[start]))
+                start += 1
+                continue
+            stop = _finite_run_end(ys, us, start)
+            with np.errstate(all='ignore'):
+                outputs, accepted = self._advance(ys[start:stop], us[start:stop])
+            out[start:start + accepted] = outputs
+            start += accepted
+            if start < stop:
+                self.rejected_updates += 1
+                out[start] = self._output
+                start += 1
+        return out

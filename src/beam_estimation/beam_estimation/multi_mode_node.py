@@ -1,0 +1,174 @@
+"""Multi-mode estimator node: the Ch. 4 adaptive law and its gradient and LS baselines.
+
+Filters u and the measured tip y by 1/Lambda(s), Lambda = (s + lambda)^(2n), and estimates
+Theta of (4.8) with the adaptive law (4.12)-(4.20), the gradient law (4.26) or least
+squares (4.27) - or several at once, side by side on the same samples
+(``method:=adaptive,gradient,ls``). Publishes Theta_hat with lambda_min(P) and the
+extracted omega_i, zeta_i and b_bar_i (4.9)-(4.11) per method.
+
+Run: ``ros2 run beam_estimation multi_mode_estimator --ros-args -p method:=adaptive`` or
+``python -m beam_estimation.multi_mode_node``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from beam_msgs_py import contracts
+from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+
+from beam_estimation.chains import SideBySide
+from beam_estimation.estimator_node import EstimatorNode, spin_node
+from beam_estimation.multi_mode import (
+    AdaptiveGains,
+    EstimatorSettings,
+    GradientGains,
+    LeastSquaresGains,
+    METHODS,
+    MultiModeEstimator,
+    thesis_gains,
+)
+
+THESIS = [0.0]
+
+
+def _array(description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        description=description + '; [0.0] = the thesis gains (Sec. 4.4)',
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY)
+
+
+PARAMETERS = {
+    'n_modes': (2, int_descriptor('Number of modes n [-]', 1, 3, read_only=True)),
+    'method': ('adaptive', text_descriptor(
+        "'adaptive', 'gradient', 'ls', or a comma-separated list run side by side",
+        read_only=True)),
+    'filter_pole_rad_s': (100.0, float_descriptor(
+        'lambda of Lambda(s) = (s + lambda)^(2n) [rad/s]', 1e-3, 1e6)),
+    'forgetting_rate_per_s': (0.01, float_descriptor(
+        'Forgetting l of the P/Q filters (4.12) [1/s]', 0.0, 1e6)),
+    'freeze_threshold': (0.0, float_descriptor(
+        'Freeze adaptation while lambda_min(P) is below this (0 = never) [-]', 0.0, 1e30)),
+    'adaptive_gain': (THESIS, _array('Gamma of (4.20), one value or one per parameter')),
+    'adaptive_initial_gain': (THESIS, _array('diag H(0) of (4.16), one per parameter')),
+    'adaptive_gain_forgetting_rate_per_s': (-1.0, float_descriptor(
+        'gamma of (4.16) [1/s]; < 0 = the thesis value', -1.0, 1e6)),
+    'gradient_gain': (THESIS, _array('diag Gamma1 of (4.26), one per parameter')),
+    'ls_initial_covariance': (THESIS, _array('diag Gamma2(0) of (4.27), one per parameter')),
+}
+
+
+def _given(values: list[float]) -> bool:
+    return list(values) != THESIS
+
+
+def method_gains(method: str, n_modes: int, values: dict[str, Any]) -> Any:
+    """The gains of one method: the thesis's, with any given parameter replacing them."""
+    try:
+        base = thesis_gains(method, n_modes)
+    except ValueError:
+        base = None
+    try:
+        if method == 'adaptive':
+            gain = values['adaptive_gain']
+            initial = values['adaptive_initial_gain']
+            rate = float(values['adaptive_gain_forgetting_rate_per_s'])
+            if base is None and not (_given(gain) and _given(initial) and rate >= 0.0):
+                raise ValueError('the thesis gives no adaptive gains here: set adaptive_gain, '
+                                 'adaptive_initial_gain and adaptive_gain_forgetting_rate_per_s')
+            gain_value = (tuple(gain) if len(gain) > 1 else float(gain[0])) if _given(
+                gain) else base.adaptation_gain
+            return AdaptiveGains(
+                adaptation_gain=gain_value,
+                initial_gain=tuple(initial) if _given(initial) else base.initial_gain,
+                gain_forgetting_rate_per_s=rate if rate >= 0.0 else
+                base.gain_forgetting_rate_per_s)
+        if method == 'gradient':
+            gain = values['gradient_gain']
+            if base is None and not _given(gain):
+                raise ValueError('the thesis gives no gradient gains here: set gradient_gain')
+            return GradientGains(adaptation_gain=tuple(gain) if _given(gain)
+                                 else base.adaptation_gain)
+        covariance = values['ls_initial_covariance']
+        if base is None and not _given(covariance):
+            raise ValueError('the thesis gives no LS gains here: set ls_initial_covariance')
+        return LeastSquaresGains(initial_covariance=tuple(covariance) if _given(covariance)
+                                 else base.initial_covariance)
+    except ValueError as error:
+        raise ValueError(f'{method} gains: {error}') from None
+
+
+def make_multi_mode(sample_period_s: float, values: dict[str, Any]) -> SideBySide:
+    """The estimator(s) a node's parameter values describe."""
+    methods = [m.strip() for m in str(values['method']).split(',') if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if not methods or unknown or len(set(methods)) != len(methods):
+        raise ValueError(f"parameter 'method': give one or more of {list(METHODS)} "
+                         f"(comma-separated, no repeats), got {values['method']!r}")
+    n_modes = int(values['n_modes'])
+    settings = EstimatorSettings(
+        forgetting_rate_per_s=float(values['forgetting_rate_per_s']),
+        freeze_threshold=float(values['freeze_threshold']))
+    return SideBySide({
+        method: MultiModeEstimator(
+            n_modes, sample_period_s, float(values['filter_pole_rad_s']), method=method,
+            gains=method_gains(method, n_modes, values), settings=settings)
+        for method in methods})
+
+
+class MultiModeEstimatorNode(EstimatorNode):
+    """Online multi-mode Theta, omega, zeta and b_bar, one or several methods."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('multi_mode_estimator', PARAMETERS, **kwargs)
+        self._pub_params = self.create_publisher(
+            contracts.MULTI_MODE_PARAMETERS.msg_type, contracts.MULTI_MODE_PARAMETERS.name,
+            contracts.MULTI_MODE_PARAMETERS.qos)
+        self._pub_modal = self.create_publisher(
+            contracts.MULTI_MODE_MODAL.msg_type, contracts.MULTI_MODE_MODAL.name,
+            contracts.MULTI_MODE_MODAL.qos)
+        self._layout: tuple[Any, ...] | None = None
+
+    def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
+        """See :func:`make_multi_mode`."""
+        return make_multi_mode(sample_period_s, values)
+
+    def _make_layout(self) -> tuple[Any, ...]:
+        """Column indices of Theta/excitation and of omega/zeta/b_bar in the outputs."""
+        n = int(self._values['n_modes'])
+        param_cols, param_names, omega, zeta, gain, modal_names = [], [], [], [], [], []
+        offset = 0
+        for method, estimator in self.algorithm.estimators.items():
+            names = estimator.channel_names
+            for i, name in enumerate(names):
+                if name.startswith(('omega', 'zeta', 'b_bar')):
+                    continue
+                param_cols.append(offset + i)
+                param_names.append(f'{method}/{name}')
+            omega += [offset + names.index(f'omega{i}_rad_per_s') for i in range(1, n + 1)]
+            zeta += [offset + names.index(f'zeta{i}') for i in range(1, n + 1)]
+            gain += [offset + names.index(f'b_bar{i}_m_per_s2_V') for i in range(1, n + 1)]
+            modal_names += [f'{method}/mode{i}' for i in range(1, n + 1)]
+            offset += len(names)
+        return (param_cols, contracts.MULTI_MODE_PARAMETERS.writer(param_names), omega, zeta,
+                gain, contracts.MULTI_MODE_MODAL.writer(modal_names))
+
+    def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
+        """Theta_hat with excitation, then omega/zeta/b_bar, per method."""
+        if self._layout is None:
+            self._layout = self._make_layout()
+        param_cols, write_params, omega, zeta, gain, write_modal = self._layout
+        self._pub_params.publish(write_params(stamp_ns, outputs[param_cols]))
+        self._pub_modal.publish(write_modal(stamp_ns, outputs[omega], velocity=outputs[zeta],
+                                            effort=outputs[gain]))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run beam_estimation multi_mode_estimator``."""
+    return spin_node(MultiModeEstimatorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
