@@ -8,11 +8,29 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from beam_estimation import (
+    differentiator_node,
+    multi_mode_node,
+    one_mode_node,
+    unknown_dynamics_node,
+)
+from beam_estimation.estimator_node import COMMON_PARAMETERS
 from beam_msgs_py.contracts import markdown_table
+from beam_msgs_py.params import markdown_parameter_table
 from beam_plant.plant_node import parameter_table
 
 README = Path(__file__).resolve().parents[1] / 'README.md'
-SECTIONS = {'topics': markdown_table, 'plant-parameters': parameter_table}
+SECTIONS = {
+    'topics': markdown_table,
+    'plant-parameters': parameter_table,
+    'estimator-common-parameters': lambda: markdown_parameter_table(COMMON_PARAMETERS),
+    'differentiator-parameters': lambda: markdown_parameter_table(
+        differentiator_node.PARAMETERS),
+    'one-mode-parameters': lambda: markdown_parameter_table(one_mode_node.PARAMETERS),
+    'multi-mode-parameters': lambda: markdown_parameter_table(multi_mode_node.PARAMETERS),
+    'unknown-dynamics-parameters': lambda: markdown_parameter_table(
+        unknown_dynamics_node.PARAMETERS),
+}
 
 
 def main() -> int:

@@ -23,6 +23,19 @@ def test_plant_parameter_table_matches_the_node() -> None:
         assert f'`{name}`' in section('plant-parameters')
 
 
+def test_estimator_parameter_tables_match_the_nodes() -> None:
+    import importlib.util
+    from pathlib import Path as _Path
+
+    script = _Path(__file__).resolve().parents[1] / 'scripts' / 'update_readme_tables.py'
+    spec = importlib.util.spec_from_file_location('update_readme_tables', script)
+    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    for name, make in module.SECTIONS.items():
+        assert section(name) == make(), (
+            f'README {name} table is stale: run scripts/update_readme_tables.py')
+
+
 def test_readme_names_the_two_commands_and_every_executable() -> None:
     text = README.read_text()
     for needle in ('make demo', 'make test', 'ros2 run beam_plant plant',
