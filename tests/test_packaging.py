@@ -38,7 +38,8 @@ EXPECTED_EXEC_DEPENDS = {
 EXPECTED_EXECUTABLES = {
     'beam_msgs_py': set(),
     'beam_plant': {'plant'},
-    'beam_estimation': set(),
+    'beam_estimation': {'differentiator', 'one_mode_estimator', 'multi_mode_estimator',
+                        'unknown_dynamics_estimator'},
     'beam_control': set(),
     'beam_daq_bridge': set(),
     'beam_bringup': {'run', 'null_controller', 'record'},
