@@ -13,6 +13,9 @@ import pytest
 # Keep DDS discovery on this machine; set before any rclpy context exists.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+# A DDS domain of this test session's own, shared with the processes it starts, so that a
+# demo or another test run on the machine does not talk into the tests (0 stays free).
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
 
 @pytest.fixture

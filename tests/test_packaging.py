@@ -40,7 +40,7 @@ EXPECTED_EXECUTABLES = {
     'beam_plant': {'plant'},
     'beam_estimation': {'differentiator', 'one_mode_estimator', 'multi_mode_estimator',
                         'unknown_dynamics_estimator'},
-    'beam_control': set(),
+    'beam_control': {'excitation'},
     'beam_daq_bridge': set(),
     'beam_bringup': {'run', 'null_controller', 'record'},
 }

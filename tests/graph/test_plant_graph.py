@@ -103,3 +103,22 @@ def test_runner_records_and_summarises_the_demo(tmp_path: Path) -> None:
     again = summarise_run(load_run(out))
     assert again['measurement_samples'] == 1601
     assert abs(again['dominant_frequency_rad_s'] / again['model_omega1_rad_s'] - 1) < 0.02
+
+
+def test_ch3_estimation_scenario_estimates_online(tmp_path: Path) -> None:
+    out = tmp_path / 'ch3'
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', 'ch3_estimation', '--set',
+         'plant.duration_s=1.5', '--output', str(out), '--quiet'],
+        capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
+    print(result.stdout[-2500:])
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert set(summary['exit_codes'].values()) == {0}
+    assert summary['unanswered_samples'] == 0
+    run = load_run(out)
+    samples = run.series[contracts.MEASUREMENT.name].stamps_ns
+    for topic in (contracts.ONE_MODE_PARAMETERS, contracts.DIFFERENTIATOR_STATES):
+        assert np.array_equal(run.series[topic.name].stamps_ns, samples), topic.name
+    assert abs(summary['one_mode_theta2_rel_error']) < 0.01
+    assert (out / 'estimates.png').is_file()

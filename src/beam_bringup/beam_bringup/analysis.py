@@ -29,7 +29,7 @@ class TopicSeries:
     names : tuple of str
         Channel names of the first message.
     values : ndarray, shape (N, C)
-        ``position`` of each message.
+        ``position`` of each message, then ``velocity`` and ``effort`` where present.
     """
 
     stamps_ns: NDArray[np.int64]
@@ -66,7 +66,8 @@ def load_run(path: Path | str) -> RecordedRun:
                     run.modal = (omega, zeta, gain)
                     continue
                 stamps.setdefault(topic, []).append(contracts.stamp_to_ns(msg.header.stamp))
-                values.setdefault(topic, []).append(list(msg.position))
+                values.setdefault(topic, []).append(
+                    list(msg.position) + list(msg.velocity) + list(msg.effort))
                 names.setdefault(topic, tuple(msg.name))
             elif connection.msgtype == 'diagnostic_msgs/msg/DiagnosticArray':
                 msg = reader.deserialize(raw, connection.msgtype)
@@ -127,6 +128,7 @@ def summarise_run(run: RecordedRun) -> dict[str, object]:
     half = tip.size // 2
     summary['tip_rms_second_half_m'] = float(np.sqrt(np.mean(tip[half:] ** 2)))
     summary['dominant_frequency_rad_s'] = dominant_frequency(tip, 1e9 / period_ns)
+    summary.update(summarise_estimates(run))
     if run.modal is not None and run.modal[0].size:
         summary['model_omega1_rad_s'] = float(run.modal[0][0])
         summary['model_zeta1'] = float(run.modal[1][0])
@@ -139,6 +141,39 @@ def summarise_run(run: RecordedRun) -> dict[str, object]:
             if key in last:
                 summary[f'plant_{key}'] = last[key]
     return summary
+
+
+def summarise_estimates(run: RecordedRun) -> dict[str, object]:
+    """Final online estimates against the simulated truth, where both were recorded."""
+    out: dict[str, object] = {}
+    if run.modal is None or not run.modal[0].size:
+        return out
+    omega, zeta, _ = run.modal
+    one = run.series.get(contracts.ONE_MODE_PARAMETERS.name)
+    if one is not None and one.values.size:
+        theta1, theta2 = one.values[-1, 0], one.values[-1, 1]
+        true1, true2 = 2 * zeta[0] * omega[0], omega[0] ** 2
+        out['one_mode_theta1_per_s'] = float(theta1)
+        out['one_mode_theta1_true'] = float(true1)
+        out['one_mode_theta1_rel_error'] = float(theta1 / true1 - 1)
+        out['one_mode_theta2_per_s2'] = float(theta2)
+        out['one_mode_theta2_true'] = float(true2)
+        out['one_mode_theta2_rel_error'] = float(theta2 / true2 - 1)
+    multi = run.series.get(contracts.MULTI_MODE_MODAL.name)
+    if multi is not None and multi.values.size:
+        count = len(multi.names)
+        last = multi.values[-1]
+        for i, name in enumerate(multi.names):
+            method, mode = name.split('/')
+            index = int(mode.replace('mode', '')) - 1
+            if index >= omega.size:
+                continue
+            w, z = last[i], last[count + i]
+            out[f'{method}_omega{index + 1}_rad_s'] = float(w)
+            out[f'{method}_omega{index + 1}_rel_error'] = float(w / omega[index] - 1)
+            out[f'{method}_zeta{index + 1}'] = float(z)
+            out[f'{method}_zeta{index + 1}_rel_error'] = float(z / zeta[index] - 1)
+    return out
 
 
 def format_summary(summary: dict[str, object]) -> str:

@@ -53,3 +53,45 @@ def plot_run(run: RecordedRun, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_estimates(run: RecordedRun, path: Path) -> Path | None:
+    """Online estimates against the simulated truth (one-mode Theta, multi-mode omega and
+    zeta per method); None when the run recorded no estimates."""
+    one = run.series.get(contracts.ONE_MODE_PARAMETERS.name)
+    multi = run.series.get(contracts.MULTI_MODE_MODAL.name)
+    panels = []
+    if one is not None and one.values.size:
+        panels += [('one_mode', 0), ('one_mode', 1)]
+    if multi is not None and multi.values.size:
+        panels += [('multi', 0), ('multi', 1)]
+    if not panels:
+        return None
+    truth = run.modal
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)),
+                             constrained_layout=True, squeeze=False)
+    for ax, (kind, which) in zip(axes[:, 0], panels):
+        if kind == 'one_mode':
+            t = (one.stamps_ns - one.stamps_ns[0]) * 1e-9
+            ax.plot(t, one.values[:, which], lw=0.8, label='estimate')
+            if truth is not None:
+                w, z = truth[0][0], truth[1][0]
+                ax.axhline(2 * z * w if which == 0 else w * w, color='k', ls=':', lw=0.8,
+                           label='truth')
+            ax.set_ylabel(['Θ1 [1/s]', 'Θ2 [1/s²]'][which])
+        else:
+            t = (multi.stamps_ns - multi.stamps_ns[0]) * 1e-9
+            count = len(multi.names)
+            for i, name in enumerate(multi.names):
+                ax.plot(t, multi.values[:, which * count + i], lw=0.8, label=name)
+            if truth is not None:
+                for value in truth[which][:2]:
+                    ax.axhline(value, color='k', ls=':', lw=0.8)
+            ax.set_ylabel(['ω_i [rad/s]', 'ζ_i [-]'][which])
+            ax.set_yscale('log')
+        ax.legend(loc='upper right', fontsize=7, ncol=3)
+    axes[-1, 0].set_xlabel('time [s] (dotted: true values of the simulated model)')
+    fig.suptitle(f'{run.path.name}: online estimates')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

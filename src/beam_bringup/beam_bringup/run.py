@@ -42,7 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from beam_bringup.analysis import format_summary, load_run, summarise_run
-from beam_bringup.plots import plot_run
+from beam_bringup.plots import plot_estimates, plot_run
 from beam_bringup.recorder import RecorderNode
 
 SOURCE_SCENARIOS = Path(__file__).resolve().parent.parent / 'scenarios'
@@ -226,6 +226,9 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         summary.update(summarise_run(recorded))
         if 'error' not in summary:
             summary['figure'] = str(plot_run(recorded, work / 'run.png'))
+            estimates = plot_estimates(recorded, work / 'estimates.png')
+            if estimates is not None:
+                summary['estimates_figure'] = str(estimates)
         samples = summary.get('measurement_samples', 0)
         summary['wall_time_s'] = wall
         summary['steps_per_second'] = float(samples) / wall if wall > 0 else float('nan')

@@ -445,6 +445,15 @@ ESTIMATION_DIAGNOSTICS = TopicContract(
     description=('Estimator counters: accepted, non-finite and out-of-order samples, bridged '
                  'gaps, restarts, refused updates'),
 )
+CONTROLLER_COMMAND = TopicContract(
+    name='/beam/control/command',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description=('A controller\'s own command answering sample k, when an excitation node in '
+                 '"add" mode sums it with the excitation onto /beam/command'),
+    channels=(Channel('piezo_voltage_v', 'V', 'controller voltage for [t_k, t_(k+1))'),),
+)
 CONTROL_DIAGNOSTICS = TopicContract(
     name='/beam/control/diagnostics',
     msg_type=DiagnosticArray,
@@ -458,7 +467,7 @@ TOPICS: tuple[TopicContract, ...] = (
     MEASUREMENT, COMMAND, TRUE_OUTPUT, TRUE_STATE, TRUE_MODAL, CLOCK, PLANT_DIAGNOSTICS,
     DIFFERENTIATOR_STATES, ONE_MODE_STATES, ONE_MODE_PARAMETERS, ONE_MODE_MODAL,
     MULTI_MODE_PARAMETERS, MULTI_MODE_MODAL, DISTURBANCE_ESTIMATE, ESTIMATION_DIAGNOSTICS,
-    CONTROL_DIAGNOSTICS,
+    CONTROLLER_COMMAND, CONTROL_DIAGNOSTICS,
 )
 
 

@@ -1,0 +1,28 @@
+name: ch3_estimation
+description: >-
+  Ch. 3: the one-mode plant (Theta1 = 0.83, Theta2 = 1600) released from 0.01 m at 800 Hz,
+  free vibration (0 V); Levant differentiator and the one-mode adaptive estimator online.
+primary: plant
+timeout_s: 300
+processes:
+  controller:
+    module: beam_bringup.null_controller_node
+    parameters:
+      voltage_v: 0.0
+  differentiator:
+    module: beam_estimation.differentiator_node
+    parameters:
+      lipschitz_bound: 50.0
+  one_mode:
+    module: beam_estimation.one_mode_node
+    parameters:
+      b11: 9.64
+      output_gain: -2.0
+  plant:
+    module: beam_plant.plant_node
+    parameters:
+      model: one_mode_ch3
+      sample_rate_hz: 800.0
+      tip_release_m: 0.01
+      mode: lockstep
+      duration_s: 5.0

@@ -1,0 +1,29 @@
+name: table41_estimation
+description: >-
+  Ch. 4 / Table 4.1: the (4.25) two-mode plant driven by a 0.1 V, 7 Hz square wave from rest,
+  sampled at 2 kHz; the adaptive, gradient and least-squares laws side by side with the
+  thesis gains and Lambda = (s + 100)^4.
+primary: plant
+timeout_s: 600
+processes:
+  excitation:
+    module: beam_control.excitation_node
+    parameters:
+      waveform: square
+      amplitude_v: 0.1
+      frequency_hz: 7.0
+      mode: replace
+  multi_mode:
+    module: beam_estimation.multi_mode_node
+    parameters:
+      n_modes: 2
+      method: adaptive,gradient,ls
+      filter_pole_rad_s: 100.0
+  plant:
+    module: beam_plant.plant_node
+    parameters:
+      model: io_4_25
+      sample_rate_hz: 2000.0
+      tip_release_m: 0.0
+      mode: lockstep
+      duration_s: 10.0

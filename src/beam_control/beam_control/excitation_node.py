@@ -1,0 +1,124 @@
+"""Excitation node: square, sine, chirp, PRBS or step input, answering each sample.
+
+``mode = replace``: the node closes the plant loop itself, answering sample k with u(t_k)
+on ``/beam/command``. ``mode = add``: a controller publishes on ``/beam/control/command``
+(remap it there), and the node publishes controller + u(t_k) for each sample on
+``/beam/command`` as soon as the controller's answer to that sample arrives. The time is
+the sample's stamp, so runs are reproducible.
+
+Run: ``ros2 run beam_control excitation --ros-args -p waveform:=square -p amplitude_v:=0.1``
+or ``python -m beam_control.excitation_node``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from beam_msgs_py import contracts
+from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from beam_control.excitation import Excitation, WAVEFORMS
+
+MODES = ('replace', 'add')
+
+PARAMETERS = {
+    'waveform': ('square', text_descriptor(f'One of {", ".join(WAVEFORMS)}', read_only=True)),
+    'amplitude_v': (0.1, float_descriptor('Amplitude [V]', -1e4, 1e4, read_only=True)),
+    'frequency_hz': (7.0, float_descriptor(
+        'Frequency (square, sine, chirp start) or bit rate (prbs) [Hz]', 1e-6, 1e6,
+        read_only=True)),
+    'offset_v': (0.0, float_descriptor('Offset while on [V]', -1e4, 1e4, read_only=True)),
+    'start_s': (0.0, float_descriptor('Sample time the signal starts [s]', 0.0, 1e7,
+                                      read_only=True)),
+    'stop_s': (0.0, float_descriptor('Sample time it stops, 0 = never [s]', 0.0, 1e7,
+                                     read_only=True)),
+    'chirp_end_frequency_hz': (50.0, float_descriptor('Chirp end frequency [Hz]', 1e-6, 1e6,
+                                                      read_only=True)),
+    'chirp_duration_s': (10.0, float_descriptor('Chirp sweep length [s]', 1e-6, 1e7,
+                                                read_only=True)),
+    'seed': (1, int_descriptor('PRBS seed [-]', 1, 32767, read_only=True)),
+    'mode': ('replace', text_descriptor(
+        "'replace' (answer each sample with the excitation) or 'add' (controller command "
+        'from /beam/control/command plus the excitation)', read_only=True)),
+}
+
+
+class ExcitationNode(Node):
+    """Publishes the excitation (alone or added to a controller) for every sample."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('excitation', **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.mode = str(values.pop('mode'))
+        if self.mode not in MODES:
+            raise ValueError(f"parameter 'mode': choose one of {list(MODES)}, got {self.mode!r}")
+        try:
+            self.signal = Excitation(**values)
+        except ValueError as error:
+            raise ValueError(f'excitation parameters: {error}') from None
+        self.published = 0
+        self.rejected = 0
+        self._pub = self.create_publisher(
+            contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+        self._write = contracts.COMMAND.writer()
+        self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
+                                 self.on_measurement, contracts.MEASUREMENT.qos)
+        if self.mode == 'add':
+            self.create_subscription(
+                contracts.CONTROLLER_COMMAND.msg_type, contracts.CONTROLLER_COMMAND.name,
+                self.on_controller, contracts.CONTROLLER_COMMAND.qos)
+
+    def on_measurement(self, msg: Any) -> None:
+        """replace: answer sample k now; add: nothing to do until the controller answers."""
+        try:
+            stamp_ns, _ = contracts.MEASUREMENT.decode(msg)
+        except ValueError:
+            self.rejected += 1
+            return
+        if self.mode == 'replace':
+            self._publish(stamp_ns, 0.0)
+
+    def on_controller(self, msg: Any) -> None:
+        """add: controller command for sample k, plus u(t_k)."""
+        try:
+            stamp_ns, values = contracts.CONTROLLER_COMMAND.decode(msg)
+        except ValueError:
+            self.rejected += 1
+            return
+        self._publish(stamp_ns, float(values[0]))
+
+    def _publish(self, stamp_ns: int, base_v: float) -> None:
+        value = base_v + self.signal.step(stamp_ns * 1e-9)
+        self._pub.publish(self._write(stamp_ns, [value]))
+        self.published += 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run beam_control excitation``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = ExcitationNode()
+        except (ValueError, rclpy.exceptions.InvalidParameterValueException,
+                rclpy.exceptions.InvalidParameterTypeException) as error:
+            sys.stderr.write(f'excitation: invalid configuration: {error}\n')
+            return 2
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""Excitation node in-process: replace and add modes answer every sample."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from beam_control.excitation import Excitation
+from beam_control.excitation_node import ExcitationNode
+from beam_msgs_py import contracts
+from conftest import spin_until
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+class Bench(Node):
+    """Sends measurements (and controller commands) and records /beam/command."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('bench', **kwargs)
+        self.commands: list[tuple[int, float]] = []
+        self.meas = self.create_publisher(contracts.MEASUREMENT.msg_type,
+                                          contracts.MEASUREMENT.name, contracts.MEASUREMENT.qos)
+        self.ctrl = self.create_publisher(contracts.CONTROLLER_COMMAND.msg_type,
+                                          contracts.CONTROLLER_COMMAND.name,
+                                          contracts.CONTROLLER_COMMAND.qos)
+        self.create_subscription(contracts.COMMAND.msg_type, contracts.COMMAND.name,
+                                 lambda m: self.commands.append(
+                                     (lambda s, v: (s, float(v[0])))(
+                                         *contracts.COMMAND.decode(m))),
+                                 contracts.COMMAND.qos)
+
+
+@pytest.mark.parametrize('mode', ['replace', 'add'])
+def test_excitation_answers_each_sample(ros_context: object, mode: str) -> None:
+    node = ExcitationNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value=mode), Parameter('amplitude_v', value=2.0),
+        Parameter('waveform', value='square'), Parameter('frequency_hz', value=7.0)])
+    bench = Bench(context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(bench)
+    period = contracts.sample_stamp_ns(1, 800.0)
+    try:
+        assert spin_until(executor, lambda: bench.meas.get_subscription_count() >= 1, 10.0)
+        if mode == 'add':
+            assert spin_until(executor, lambda: bench.ctrl.get_subscription_count() >= 1, 10.0)
+        for k in range(200):
+            bench.meas.publish(contracts.MEASUREMENT.encode(k * period, [0.0, 0.0, 0.0]))
+            if mode == 'add':
+                bench.ctrl.publish(contracts.CONTROLLER_COMMAND.encode(k * period, [0.5 * k]))
+            assert spin_until(executor, lambda: len(bench.commands) > k, 10.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        bench.destroy_node()
+    stamps = np.array([s for s, _ in bench.commands])
+    values = np.array([v for _, v in bench.commands])
+    assert_allclose(stamps, np.arange(200) * period, rtol=0, atol=0)
+    expected = Excitation('square', 2.0, 7.0).batch(stamps * 1e-9)
+    if mode == 'add':
+        expected = expected + 0.5 * np.arange(200)
+    assert_allclose(values, expected, rtol=0, atol=1e-12)
