@@ -86,10 +86,9 @@ def test_lockstep_node_equals_direct_model(ros_context: object, overrides: dict)
     executor.add_node(plant)
     executor.add_node(controller)
     try:
-        assert spin_until(executor, lambda: plant.done and len(controller.states) >= samples,
-                          timeout_s=60.0), f'only {len(controller.measured)} samples arrived'
-        for _ in range(20):
-            executor.spin_once(timeout_sec=0.01)
+        assert spin_until(executor, lambda: plant.done and min(
+            len(controller.states), len(controller.true), len(controller.measured)) >= samples,
+            timeout_s=60.0), f'only {len(controller.measured)} samples arrived'
     finally:
         executor.shutdown()
         plant.destroy_node()
@@ -198,8 +197,9 @@ def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object,
     executor.add_node(controller)
     try:
         assert plant.run(executor, timeout_s=60.0)
-        for _ in range(20):
-            executor.spin_once(timeout_sec=0.01)
+        # Drain what the plant published last (under load the loop may finish ahead).
+        spin_until(executor, lambda: len(controller.measured) >= samples
+                   and len(controller.true) >= samples, timeout_s=20.0)
     finally:
         executor.shutdown()
         plant.destroy_node()

@@ -133,6 +133,23 @@ class RunRecorder:
         while not self._stop.is_set() and self.context.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
+    def message_total(self) -> int:
+        """Messages written so far, over all topics."""
+        return sum(self.node.writer.counts.values())
+
+    def wait_quiet(self, quiet_s: float = 0.5, limit_s: float = 60.0) -> None:
+        """Block until no message has arrived for ``quiet_s`` (at most ``limit_s``): slow
+        consumers finish their backlog before the nodes are stopped."""
+        deadline = time.monotonic() + limit_s
+        last, since = self.message_total(), time.monotonic()
+        while time.monotonic() < deadline:
+            time.sleep(0.05)
+            total = self.message_total()
+            if total != last:
+                last, since = total, time.monotonic()
+            elif time.monotonic() - since >= quiet_s:
+                return
+
     def sim_time_s(self) -> float | None:
         """Latest /clock seen [s]."""
         clock = self.node._clock_ns
@@ -169,6 +186,12 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
     """Run a loaded scenario; returns the summary (with 'exit_codes' and 'ok')."""
     name = scenario['name']
     primary = scenario['primary']
+    primary_spec = scenario['processes'][primary]
+    if primary_spec['module'] == 'beam_plant.plant_node':
+        # Every other process and the recorder listen to the measurement: sample 0 waits
+        # for all of them, so no node misses the start of the run.
+        listeners = len(scenario['processes']) - 1 + (1 if record else 0)
+        primary_spec['parameters'].setdefault('min_measurement_subscribers', max(1, listeners))
     stamp = time.strftime('%Y%m%d-%H%M%S')
     recorder = None
     if record:
@@ -212,6 +235,8 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
                 sys.stderr.write(f'[run {name}] wall {now:6.1f} s  sim {shown}\n')
             time.sleep(0.05)
     finally:
+        if recorder is not None and not timed_out:
+            recorder.wait_quiet()
         for proc_name in [primary] + [n for n in procs if n != primary]:
             if proc_name in procs:
                 codes[proc_name] = stop_process(procs[proc_name])

@@ -27,3 +27,6 @@ processes:
       tip_release_m: 0.0
       mode: lockstep
       duration_s: 10.0
+      # The three laws side by side are slower than the loop: pace the plant to them.
+      lockstep_wait_topics: /beam/estimation/multi_mode/modal_parameters
+      lockstep_timeout_s: 5.0

@@ -50,6 +50,7 @@ class DifferentiatorNode(EstimatorNode):
             contracts.DIFFERENTIATOR_STATES.msg_type, contracts.DIFFERENTIATOR_STATES.name,
             contracts.DIFFERENTIATOR_STATES.qos)
         self._write = contracts.DIFFERENTIATOR_STATES.writer()
+        self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """See :func:`make_differentiator`."""

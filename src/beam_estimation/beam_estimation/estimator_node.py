@@ -88,17 +88,22 @@ class EstimatorNode(Node, ABC):
         self._values = self.parameter_values()
         if period_ns is not None:
             self.algorithm = self.make_algorithm(period_ns * 1e-9, self._values)
+        self._pub_diag = self.create_publisher(
+            contracts.ESTIMATION_DIAGNOSTICS.msg_type, contracts.ESTIMATION_DIAGNOSTICS.name,
+            contracts.ESTIMATION_DIAGNOSTICS.qos)
+        self.add_on_set_parameters_callback(self.on_validate_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+
+    def subscribe_inputs(self) -> None:
+        """Subscribe to the measurement and command topics. Subclasses call this last in
+        their ``__init__``, once their output publishers exist: a plant that waits for its
+        subscribers then never starts before the outputs can be recorded."""
         self.create_subscription(
             contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
             contracts.MEASUREMENT.qos)
         self.create_subscription(
             contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
             contracts.COMMAND.qos)
-        self._pub_diag = self.create_publisher(
-            contracts.ESTIMATION_DIAGNOSTICS.msg_type, contracts.ESTIMATION_DIAGNOSTICS.name,
-            contracts.ESTIMATION_DIAGNOSTICS.qos)
-        self.add_on_set_parameters_callback(self.on_validate_parameters)
-        self.add_post_set_parameters_callback(self.on_parameters_set)
 
     # -- to implement ----------------------------------------------------------------------
     @abstractmethod

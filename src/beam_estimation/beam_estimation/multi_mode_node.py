@@ -130,6 +130,7 @@ class MultiModeEstimatorNode(EstimatorNode):
             contracts.MULTI_MODE_MODAL.msg_type, contracts.MULTI_MODE_MODAL.name,
             contracts.MULTI_MODE_MODAL.qos)
         self._layout: tuple[Any, ...] | None = None
+        self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """See :func:`make_multi_mode`."""

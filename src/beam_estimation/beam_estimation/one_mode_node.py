@@ -82,6 +82,7 @@ class OneModeEstimatorNode(EstimatorNode):
         self._write_states = contracts.ONE_MODE_STATES.writer()
         self._write_params = contracts.ONE_MODE_PARAMETERS.writer()
         self._write_modal = contracts.ONE_MODE_MODAL.writer(['mode1'])
+        self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """See :func:`make_chain`."""

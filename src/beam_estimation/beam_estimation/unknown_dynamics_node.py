@@ -79,6 +79,7 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
             contracts.DISTURBANCE_ESTIMATE.msg_type, contracts.DISTURBANCE_ESTIMATE.name,
             contracts.DISTURBANCE_ESTIMATE.qos)
         self._write: contracts.JointStateWriter | None = None
+        self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """See :func:`make_unknown_dynamics_chain`."""

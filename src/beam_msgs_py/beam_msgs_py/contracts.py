@@ -32,9 +32,11 @@ from sensor_msgs.msg import JointState
 NANOSECONDS_PER_SECOND = 1_000_000_000
 
 #: Sampled streams: reliable and deep, because lockstep and recording must not drop samples
-#: (a depth of 10 drops under bursts, see perf-notes.md).
+#: (a depth of 10 drops under bursts, see perf-notes.md). 5000 samples let a slow consumer
+#: (an estimator running several laws, the recorder) fall 6 s behind at 800 Hz and catch up
+#: without a loss; the runner waits for the graph to go quiet before it stops the nodes.
 SAMPLE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=200,
+    history=HistoryPolicy.KEEP_LAST, depth=5000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: Values that change rarely (true modal parameters): the last one reaches late joiners.
 LATCHED_QOS = QoSProfile(
@@ -450,7 +452,7 @@ CONTROLLER_COMMAND = TopicContract(
     msg_type=JointState,
     qos=SAMPLE_QOS,
     qos_name='SAMPLE_QOS',
-    description=('A controller\'s own command answering sample k, when an excitation node in '
+    description=("A controller's own command answering sample k, when an excitation node in "
                  '"add" mode sums it with the excitation onto /beam/command'),
     channels=(Channel('piezo_voltage_v', 'V', 'controller voltage for [t_k, t_(k+1))'),),
 )

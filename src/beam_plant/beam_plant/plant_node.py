@@ -35,6 +35,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
 from beam_plant.model import LinearBeamModel
 from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
@@ -97,6 +98,16 @@ PARAMETERS: ParameterSpecs = {
     'startup_wait_s': (5.0, float_descriptor(
         'Wall time to wait for a measurement subscriber before the first sample [s]',
         0.0, 3600.0)),
+    'lockstep_wait_topics': ('', text_descriptor(
+        'Lockstep: comma-separated stamped topics (e.g. an estimator output) whose answer '
+        'to sample k must also arrive before sample k+1, so slow observers never fall '
+        'behind; empty = the command only')),
+    'min_measurement_subscribers': (1, int_descriptor(
+        'Before sample 0, wait (up to startup_wait_s) for this many matched measurement '
+        'subscribers (controller, estimators, recorder) [-]', 0, 1000)),
+    'startup_settle_s': (0.2, float_descriptor(
+        'Wall time between the loop being ready and sample 0, for the other nodes to '
+        'match each other [s]', 0.0, 60.0)),
     'duration_s': (0.0, float_descriptor(
         'Simulated time after which the node stops, 0 = run on [s]', 0.0, 1e7)),
     'ground_truth_max_coordinates': (64, int_descriptor(
@@ -150,6 +161,7 @@ class PlantNode(Node):
         self._waiting_for_start = True
         self._start_wall = time.monotonic()
         self._first_sample_wall: float | None = None
+        self._ready_since: float | None = None
         self._next_tick: float | None = None
         self._tick_timer = None
         self._diag_every = max(1, int(round(
@@ -172,6 +184,13 @@ class PlantNode(Node):
         self._sub_command = self.create_subscription(
             contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
             contracts.COMMAND.qos)
+        self._wait_topics = [name.strip() for name in str(
+            self.get_parameter('lockstep_wait_topics').value).split(',') if name.strip()]
+        self._answered_ns = {name: -1 for name in self._wait_topics}
+        for name in self._wait_topics:
+            self.create_subscription(
+                JointState, name, lambda msg, topic=name: self.on_observer(topic, msg),
+                contracts.SAMPLE_QOS)
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
@@ -251,7 +270,9 @@ class PlantNode(Node):
         Starting earlier would lose sample 0 to a controller still being discovered.
         """
         matched_subs = self._pub_measurement.get_subscription_count()
-        if matched_subs == 0 or matched_subs < self.count_subscribers(contracts.MEASUREMENT.name):
+        wanted = max(1, int(self.get_parameter('min_measurement_subscribers').value))
+        if matched_subs < wanted or matched_subs < self.count_subscribers(
+                contracts.MEASUREMENT.name):
             return False
         commanders = {(i.node_namespace, i.node_name)
                       for i in self.get_publishers_info_by_topic(contracts.COMMAND.name)}
@@ -264,7 +285,12 @@ class PlantNode(Node):
         """Wait (bounded by startup_wait_s) for the loop closer, then publish sample 0."""
         waited = time.monotonic() - self._start_wall
         limit = float(self.get_parameter('startup_wait_s').value)
-        ready = self.loop_ready()
+        if self._ready_since is None and self.loop_ready():
+            self._ready_since = time.monotonic()
+        ready = self._ready_since is not None
+        settle = float(self.get_parameter('startup_settle_s').value)
+        if ready and time.monotonic() - self._ready_since < settle and waited < limit + settle:
+            return
         if not ready and waited < limit:
             return
         self._start_timer.cancel()
@@ -302,9 +328,25 @@ class PlantNode(Node):
             return
         self._command_v = float(values[0])
         self._command_stamp_ns = stamp_ns
-        if self.mode == 'lockstep' and not self._waiting_for_start:
-            self._timeout_timer.cancel()
-            self._advance()
+        self._maybe_advance()
+
+    def on_observer(self, topic: str, msg: Any) -> None:
+        """A lockstep observer answered a sample."""
+        self._answered_ns[topic] = max(self._answered_ns[topic],
+                                       contracts.stamp_to_ns(msg.header.stamp))
+        self._maybe_advance()
+
+    def _maybe_advance(self) -> None:
+        """Lockstep: step once the command and every observer have answered sample k."""
+        if self.mode != 'lockstep' or self._waiting_for_start or self.done:
+            return
+        current = self.simulation.stamp_ns()
+        if self._command_stamp_ns != current:
+            return
+        if any(answered < current for answered in self._answered_ns.values()):
+            return
+        self._timeout_timer.cancel()
+        self._advance()
 
     def on_lockstep_timeout(self) -> None:
         """No command for the current sample in time: hold the last one."""
