@@ -62,8 +62,11 @@ test: lint
 test-all: lint
 	$(PYTEST) tests
 
+# The plant scenario, then the Ch. 3 and Table 4.1 estimation runs through the graph.
 demo: $(STAMP)
 	$(PY) -m beam_bringup.run plant_demo
+	$(PY) -m beam_bringup.run ch3_estimation
+	$(PY) -m beam_bringup.run table41_estimation
 
 bench: $(STAMP)
 	@shopt -s nullglob; scripts=(bench/bench_*.py); \

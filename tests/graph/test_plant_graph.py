@@ -122,3 +122,22 @@ def test_ch3_estimation_scenario_estimates_online(tmp_path: Path) -> None:
         assert np.array_equal(run.series[topic.name].stamps_ns, samples), topic.name
     assert abs(summary['one_mode_theta2_rel_error']) < 0.01
     assert (out / 'estimates.png').is_file()
+
+
+@pytest.mark.slow
+def test_table41_scenario_through_the_graph(tmp_path: Path) -> None:
+    """The Table 4.1 run through ROS (plant, excitation and the three laws as processes):
+    the adaptive law meets the acceptance bounds at 2 kHz."""
+    out = tmp_path / 't41'
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', 'table41_estimation', '--output', str(out),
+         '--quiet'], capture_output=True, text=True, timeout=1200, cwd=REPO,
+        stdin=subprocess.DEVNULL)
+    print(result.stdout[-4000:])
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    for mode in (1, 2):
+        assert abs(summary[f'adaptive_omega{mode}_rel_error']) < 5e-4
+        assert abs(summary[f'adaptive_zeta{mode}_rel_error']) < 5e-3
+    diag = [d for d in load_run(out).diagnostics if 'multi_mode' in d['_name']][-1]
+    assert diag['bridged_samples'] == '0' and diag['restarts'] == '0'
