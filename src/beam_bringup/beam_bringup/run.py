@@ -133,6 +133,25 @@ class RunRecorder:
         while not self._stop.is_set() and self.context.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
+    def wait_for_graph(self, nodes: int, limit_s: float = 60.0, stable_s: float = 0.3) -> bool:
+        """Block until ``nodes`` other nodes are up and every publisher of a recorded topic
+        is matched by the recorder, steadily for ``stable_s``; False after ``limit_s``."""
+        node = self.node
+        deadline = time.monotonic() + limit_s
+        since = None
+        while time.monotonic() < deadline:
+            others = [n for n in node.get_node_names() if n != node.get_name()]
+            matched = all(sub.get_publisher_count() >= node.count_publishers(sub.topic_name)
+                          for sub in node.subscriptions)
+            if len(others) >= nodes and matched:
+                since = since or time.monotonic()
+                if time.monotonic() - since >= stable_s:
+                    return True
+            else:
+                since = None
+            time.sleep(0.02)
+        return False
+
     def message_total(self) -> int:
         """Messages written so far, over all topics."""
         return sum(self.node.writer.counts.values())
@@ -210,7 +229,13 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
     codes: dict[str, int] = {}
     timed_out = False
     try:
-        for proc_name, spec in scenario['processes'].items():
+        order = [n for n in scenario['processes'] if n != primary] + [primary]
+        for proc_name in order:
+            spec = scenario['processes'][proc_name]
+            if proc_name == primary and recorder is not None:
+                # The primary (the plant) starts last, once the recorder has matched every
+                # publisher of the other nodes: no output of theirs is lost to discovery.
+                recorder.wait_for_graph(len(order) - 1, limit_s=60.0)
             params = write_params_file(logs, proc_name, spec['parameters'])
             cmd = [sys.executable, '-m', spec['module'], '--ros-args', '--params-file',
                    str(params)]

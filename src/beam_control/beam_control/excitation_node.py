@@ -16,9 +16,8 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from beam_control.excitation import Excitation, WAVEFORMS
@@ -101,23 +100,7 @@ class ExcitationNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run beam_control excitation``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = ExcitationNode()
-        except (ValueError, rclpy.exceptions.InvalidParameterValueException,
-                rclpy.exceptions.InvalidParameterTypeException) as error:
-            sys.stderr.write(f'excitation: invalid configuration: {error}\n')
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ExcitationNode, 'excitation', args)
 
 
 if __name__ == '__main__':

@@ -13,10 +13,11 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.differentiator import LevantDifferentiator, VARIANTS
-from beam_estimation.estimator_node import EstimatorNode, spin_node
+from beam_estimation.estimator_node import EstimatorNode
 
 PARAMETERS = {
     'lipschitz_bound': (50.0, float_descriptor(
@@ -68,7 +69,7 @@ class DifferentiatorNode(EstimatorNode):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run beam_estimation differentiator``."""
-    return spin_node(DifferentiatorNode, args)
+    return run_node(DifferentiatorNode, 'differentiator', args)
 
 
 if __name__ == '__main__':

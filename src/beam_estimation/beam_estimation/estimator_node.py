@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 import math
-from typing import Any, Callable
+from typing import Any
 
 from beam_msgs_py import contracts
 from beam_msgs_py.params import (
@@ -243,30 +243,3 @@ def all_finite(outputs: Any) -> bool:
     if isinstance(outputs, (tuple, list)):
         return all(all_finite(v) for v in outputs)
     return math.isfinite(float(outputs))
-
-
-def spin_node(factory: Callable[[], Node], args: Any = None) -> int:
-    """Run a node to SIGINT with the Jazzy main() pattern; bad parameters exit 2."""
-    import sys
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = factory()
-        except (ValueError, rclpy.exceptions.InvalidParameterValueException,
-                rclpy.exceptions.InvalidParameterTypeException) as error:
-            sys.stderr.write(f'{getattr(factory, "__name__", "node")}: invalid configuration: '
-                             f'{error}\n')
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0

@@ -16,11 +16,12 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from beam_estimation.chains import SideBySide
-from beam_estimation.estimator_node import EstimatorNode, spin_node
+from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.multi_mode import (
     AdaptiveGains,
     EstimatorSettings,
@@ -168,7 +169,7 @@ class MultiModeEstimatorNode(EstimatorNode):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run beam_estimation multi_mode_estimator``."""
-    return spin_node(MultiModeEstimatorNode, args)
+    return run_node(MultiModeEstimatorNode, 'multi_mode_estimator', args)
 
 
 if __name__ == '__main__':

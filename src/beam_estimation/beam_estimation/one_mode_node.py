@@ -15,10 +15,11 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.differentiator import DifferentiatorSettings, VARIANTS
-from beam_estimation.estimator_node import EstimatorNode, spin_node
+from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.one_mode import OneModeChain, OneModeGains
 
 PARAMETERS = {
@@ -115,7 +116,7 @@ class OneModeEstimatorNode(EstimatorNode):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run beam_estimation one_mode_estimator``."""
-    return spin_node(OneModeEstimatorNode, args)
+    return run_node(OneModeEstimatorNode, 'one_mode_estimator', args)
 
 
 if __name__ == '__main__':

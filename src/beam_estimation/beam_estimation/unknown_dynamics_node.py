@@ -15,10 +15,11 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
-from beam_estimation.estimator_node import EstimatorNode, spin_node
+from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
 
@@ -94,7 +95,7 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run beam_estimation unknown_dynamics_estimator``."""
-    return spin_node(UnknownDynamicsEstimatorNode, args)
+    return run_node(UnknownDynamicsEstimatorNode, 'unknown_dynamics_estimator', args)
 
 
 if __name__ == '__main__':

@@ -21,6 +21,7 @@ import time
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import (
     float_descriptor,
     int_descriptor,
@@ -30,9 +31,8 @@ from beam_msgs_py.params import (
 )
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -463,27 +463,16 @@ class PlantNode(Node):
             modal.input_gain))
 
 
+def spin_plant(node: PlantNode) -> None:
+    """Run the plant with its own loop (see :meth:`PlantNode.run`)."""
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    node.run(executor)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run beam_plant plant`` and ``python -m beam_plant.plant_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = PlantNode()
-        except (PlantConfigError, rclpy.exceptions.InvalidParameterValueException,
-                rclpy.exceptions.InvalidParameterTypeException) as error:
-            sys.stderr.write(f'plant: invalid configuration: {error}\n')
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PlantNode, 'plant', args, spin=spin_plant)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,43 @@
+"""The Jazzy ``main()`` of every node: init, build, spin to SIGINT, clean shutdown.
+
+A node whose parameters are refused at construction exits with code 2 and a one-line
+message naming the parameter, instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+#: Exceptions that mean "bad configuration" when raised while a node is built.
+CONFIGURATION_ERRORS = (
+    ValueError, KeyError, FileExistsError,
+    rclpy.exceptions.InvalidParameterValueException,
+    rclpy.exceptions.InvalidParameterTypeException,
+)
+
+
+def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None,
+             spin: Callable[[Node], Any] | None = None) -> int:
+    """Build the node with ``factory`` and spin it (``rclpy.spin`` unless ``spin`` is given)
+    until SIGINT or external shutdown; returns the process exit code."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except CONFIGURATION_ERRORS as error:
+            sys.stderr.write(f'{name}: invalid configuration: {error}\n')
+            return 2
+        (spin or rclpy.spin)(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
