@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from beam_estimation.batching import hold_refused
 from beam_estimation.unknown_dynamics import (
     ExtendedStateObserver,
     NominalModel,
@@ -71,17 +72,35 @@ class UnknownDynamicsChain:
         if not (math.isfinite(y_tip_m) and math.isfinite(u)):
             self.rejected_updates += 1
             return self._last
-        x1, x2 = self.velocity.step(y_tip_m / self.output_gain)
-        outputs = self.estimator.step(x1, x2, u)
-        self._last = np.concatenate([[x1, x2], outputs])
+        states = self.velocity.step(y_tip_m / self.output_gain)
+        x1, x2 = states.tolist()
+        self._last = np.concatenate((states, self.estimator.step(x1, x2, u)))
         return self._last
 
     def batch(self, y_tip_m: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
-        """``step`` over arrays: (N, len(channel_names))."""
+        """``step`` over arrays: (N, len(channel_names)).
+
+        The velocity source and the estimator each run their own ``batch`` over the samples
+        the chain accepts, which is what ``step`` does sample by sample.
+        """
         ys, us = np.broadcast_arrays(np.asarray(y_tip_m, dtype=float),
                                      np.asarray(u, dtype=float))
-        return np.array([self.step(a, b) for a, b in zip(ys.tolist(), us.tolist())]
-                        ).reshape(-1, len(self.channel_names))
+        ys, us = ys.reshape(-1), us.reshape(-1)
+        accepted = np.isfinite(ys) & np.isfinite(us)
+        index = np.flatnonzero(accepted)
+        with np.errstate(over='ignore', under='ignore'):  # as float arithmetic in step
+            x1 = ys[index] / self.output_gain
+        states = self.velocity.batch(x1).reshape(-1, 2)
+        outputs = self.estimator.batch(states[:, 0], states[:, 1], us[index])
+        rows = np.hstack([states, np.asarray(outputs, dtype=float).reshape(index.size, -1)])
+        out = rows
+        if index.size != ys.size:
+            # A refused sample repeats the previous output.
+            self.rejected_updates += ys.size - index.size
+            out = hold_refused(rows, accepted, self._last)
+        if index.size:
+            self._last = rows[-1].copy()
+        return out.reshape(-1, len(self.channel_names))
 
 
 class SideBySide:

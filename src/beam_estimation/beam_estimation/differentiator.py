@@ -236,10 +236,62 @@ class LevantDifferentiator:
     def batch(self, f: ArrayLike) -> NDArray[np.float64]:
         """Samples f_0..f_N-1 (N,) -> (N, 2) estimates; identical to repeated :meth:`step`."""
         samples = np.asarray(f, dtype=float).reshape(-1)
+        z0, z1, _ = self._advance_all(samples.tolist())
         out = np.empty((samples.size, 2))
-        advance = self._advance
-        for k, value in enumerate(samples.tolist()):
-            advance(value)
-            out[k, 0] = self._z0
-            out[k, 1] = self._z1
+        out[:, 0] = z0
+        out[:, 1] = z1
         return out
+
+    def _advance_all(self, samples: list[float]) -> tuple[list[float], list[float], list[int]]:
+        """:meth:`_advance` over many samples, with the same arithmetic in one tight loop.
+
+        Returns z0 and z1 after each sample and the positions of the refused samples.
+        """
+        z0s: list[float] = []
+        z1s: list[float] = []
+        refused: list[int] = []
+        z0, z1, previous = self._z0, self._z1, self._previous
+        index, sliding = self.sample_index, self.in_sliding_set
+        tau = self.sample_period_s
+        tau_alpha1, tau_alpha2, width = self._tau_alpha1, self._tau_alpha2, self._sliding_width
+        tau_alpha1_sq = tau_alpha1 * tau_alpha1
+        alpha1 = self.alpha1
+        implicit = self.variant == 'implicit'
+        isfinite, sqrt = math.isfinite, math.sqrt
+        append0, append1 = z0s.append, z1s.append
+        for position, value in enumerate(samples):
+            if not isfinite(value):
+                refused.append(position)
+            elif index == 0:
+                z0, z1, previous, index = value, self.initial_derivative, value, 1
+            else:
+                if implicit:
+                    p = z0 + tau * z1 - value
+                    excess = abs(p) - width
+                    if excess <= 0.0:
+                        new_z0 = value
+                        new_z1 = z1 - tau_alpha2 * (p / width)
+                        new_sliding = True
+                    else:
+                        root = 2.0 * excess / (tau_alpha1 + sqrt(tau_alpha1_sq + 4.0 * excess))
+                        sign = 1.0 if p > 0.0 else -1.0
+                        new_z0 = value + sign * root * root
+                        new_z1 = z1 - tau_alpha2 * sign
+                        new_sliding = False
+                else:
+                    sigma = z0 - previous
+                    step_sign = (sigma > 0.0) - (sigma < 0.0)
+                    new_z0 = z0 + tau * (-alpha1 * sqrt(abs(sigma)) * step_sign + z1)
+                    new_z1 = z1 - tau_alpha2 * step_sign
+                    new_sliding = False
+                if isfinite(new_z0) and isfinite(new_z1):
+                    z0, z1, previous, sliding = new_z0, new_z1, value, new_sliding
+                    index += 1
+                else:
+                    refused.append(position)
+            append0(z0)
+            append1(z1)
+        self._z0, self._z1, self._previous = z0, z1, previous
+        self.sample_index, self.in_sliding_set = index, sliding
+        self.rejected_updates += len(refused)
+        return z0s, z1s, refused

@@ -64,10 +64,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from beam_estimation.batching import (
+    advance_span,
+    filter_ramps,
+    hold_refused,
+    leading_true,
+    run_in_spans,
+)
 from beam_estimation.differentiator import DifferentiatorSettings, LevantDifferentiator
 
 FILTER_METHODS = ('trapezoidal', 'first_order_hold')
@@ -241,6 +249,63 @@ def _adaptation_step(theta1: float, theta2: float, m11: float, m12: float, m22: 
     return new_theta1, new_theta2, excitation
 
 
+def _adaptation_coefficients(m11: NDArray[np.float64], m12: NDArray[np.float64],
+                              m22: NDArray[np.float64], n1: NDArray[np.float64],
+                              n2: NDArray[np.float64], g1: float, g2: float, tau: float,
+                              sign: float) -> tuple[NDArray[np.float64], ...]:
+    """:func:`_adaptation_step` for arrays of M, N, up to the part linear in Theta_hat.
+
+    Returns (cos, sin, e_large, e_small, d_large, d_small, excitation): in the eigenbasis
+    (cos, sin) of S, each coordinate steps as psi = e psi_(k-1) + d; and lambda_min(M).
+    The arithmetic is that of :func:`_adaptation_step`, with the functions of ``math``
+    (numpy's exp, expm1, arctan2 and hypot can differ from them in the last bit, and
+    Theta_hat ~ M^-1 N amplifies that by the condition of M).
+    """
+    a = g1 * g1 * m11
+    b = g1 * g2 * m12
+    d = g2 * g2 * m22
+    determinant_m = m11 * m22 - m12 * m12
+    half_gap = 0.5 * (a - d)
+    large = 0.5 * (a + d) + _map(math.hypot, half_gap, b)
+    positive = large > 0.0
+    small = np.where(positive, np.maximum(
+        g1 * g1 * g2 * g2 * determinant_m / np.where(positive, large, 1.0), 0.0), 0.0)
+    angle = 0.5 * _map(math.atan2, b, half_gap)
+    cos = _map(math.cos, angle)
+    sin = _map(math.sin, angle)
+    c1 = g1 * n1
+    c2 = g2 * n2
+    z_large = -sign * large * tau
+    z_small = -sign * small * tau
+    d_large = sign * tau * _phi1_array(z_large) * (cos * c1 + sin * c2)
+    d_small = sign * tau * _phi1_array(z_small) * (cos * c2 - sin * c1)
+    m_large = 0.5 * (m11 + m22) + _map(math.hypot, 0.5 * (m11 - m22), m12)
+    positive = m_large > 0.0
+    excitation = np.where(positive, np.maximum(
+        determinant_m / np.where(positive, m_large, 1.0), 0.0), 0.0)
+    return cos, sin, _exp_array(z_large), _exp_array(z_small), d_large, d_small, excitation
+
+
+def _map(function: Callable[..., float], *arrays: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A scalar ``math`` function over 1-D arrays."""
+    return np.fromiter(map(function, *(array.tolist() for array in arrays)), float,
+                       count=arrays[0].shape[0])
+
+
+def _exp_array(z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_exp` elementwise."""
+    return np.where(z < _EXP_OVERFLOW, _map(math.exp, np.minimum(z, _EXP_OVERFLOW)), math.inf)
+
+
+def _phi1_array(z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_phi1` elementwise."""
+    tiny = np.abs(z) < 1e-8
+    overflow = z >= _EXP_OVERFLOW
+    safe = np.where(tiny | overflow, 1.0, z)
+    return np.where(tiny, 1.0 + 0.5 * z,
+                    np.where(overflow, math.inf, _map(math.expm1, safe) / safe))
+
+
 def exact_adaptation_step(theta: ArrayLike, m: ArrayLike, n: ArrayLike, gamma: ArrayLike,
                           tau: float, law: str = 'stable') -> NDArray[np.float64]:
     """One exact step of Theta' = -Gamma (M Theta - N) (or +, ``law='printed'``), M, N held.
@@ -327,6 +392,7 @@ class OneModeEstimator:
         self._inv_kf = 1.0 / kf
         self._forget = math.exp(-gains.forgetting_rate_per_s * tau)
         self._half_tau = 0.5 * tau
+        self._forget_half_tau = self._forget * self._half_tau
         self._sqrt_gamma1 = math.sqrt(gains.adaptation_gain[0])
         self._sqrt_gamma2 = math.sqrt(gains.adaptation_gain[1])
         self._law_sign = 1.0 if gains.law == 'stable' else -1.0
@@ -408,11 +474,13 @@ class OneModeEstimator:
             forget = self._forget
             half_tau = self._half_tau
             if k > self._warmup_samples:             # trapezoid from the previous integrand
-                m11 = forget * (m11 + half_tau * self._p11) + half_tau * p11
-                m12 = forget * (m12 + half_tau * self._p12) + half_tau * p12
-                m22 = forget * (m22 + half_tau * self._p22) + half_tau * p22
-                n1 = forget * (n1 + half_tau * self._q1) + half_tau * q1
-                n2 = forget * (n2 + half_tau * self._q2) + half_tau * q2
+                # (in the operation order of scipy.signal.lfilter, which batch uses)
+                forget_half_tau = self._forget_half_tau
+                m11 = forget * m11 + forget_half_tau * self._p11 + half_tau * p11
+                m12 = forget * m12 + forget_half_tau * self._p12 + half_tau * p12
+                m22 = forget * m22 + forget_half_tau * self._p22 + half_tau * p22
+                n1 = forget * n1 + forget_half_tau * self._q1 + half_tau * q1
+                n2 = forget * n2 + forget_half_tau * self._q2 + half_tau * q2
             theta1, theta2, excitation = _adaptation_step(
                 self._theta1, self._theta2, m11, m12, m22, n1, n2, self._sqrt_gamma1,
                 self._sqrt_gamma2, self.sample_period_s, self._law_sign)
@@ -456,7 +524,9 @@ class OneModeEstimator:
     def batch(self, x1_hat: ArrayLike, x2_hat: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
         """N samples (N,) each -> (N, 4) estimates; identical to repeated :meth:`step`.
 
-        ``u`` may be a scalar, held for every sample.
+        ``u`` may be a scalar, held for every sample. The filters, M, N and the coefficients
+        of the exact law run vectorised over spans of samples, Theta_hat in a scalar loop
+        (see :mod:`beam_estimation.batching`).
         """
         x1 = np.asarray(x1_hat, dtype=float).reshape(-1)
         x2 = np.asarray(x2_hat, dtype=float).reshape(-1)
@@ -464,12 +534,108 @@ class OneModeEstimator:
         if x2.shape != x1.shape:
             raise ValueError(f'x1_hat and x2_hat differ in length: {x1.size}, {x2.size}')
         out = np.empty((x1.size, 4))
-        advance = self._advance
-        outputs = self._outputs
-        for k, (a, b, c) in enumerate(zip(x1.tolist(), x2.tolist(), voltage.tolist())):
-            advance(a, b, c)
-            out[k] = outputs()
+
+        def scalar(k: int) -> None:
+            self._advance(float(x1[k]), float(x2[k]), float(voltage[k]))
+            out[k] = self._outputs()
+
+        def span(start: int, stop: int) -> int:
+            x1_s, x2_s, u_s = x1[start:stop], x2[start:stop], voltage[start:stop]
+            accepted = np.isfinite(x1_s) & np.isfinite(x2_s) & np.isfinite(u_s)
+            end, done = advance_span((x1_s, x2_s, u_s), accepted, self._advance_accepted,
+                                     np.array(self._outputs()), out[start:stop])
+            self.rejected_updates += end - done
+            return start + end
+
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+            # Sample k = 0 starts the filters from zero: scalar path.
+            run_in_spans(x1.size, scalar, span, lambda: self.sample_index == 0)
         return out
+
+    def _advance_accepted(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
+                          u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`_advance` over samples with finite inputs, k >= 1.
+
+        Returns the outputs of the leading samples whose updates are finite and leaves the
+        state after the last of them.
+        """
+        k0 = self.sample_index
+        size = x1.shape[0]
+        decay, w_prev, w_now = self._decay, self._w_prev, self._w_now
+        x1f = filter_ramps(x1, self._x1f, self._x1_prev, decay, w_prev, w_now)
+        x2f = filter_ramps(x2, self._x2f, self._x2_prev, decay, w_prev, w_now)
+        uf = filter_ramps(u, self._uf, 0.0, decay, 0.0, self._u_gain)
+        finite = np.isfinite(x1f + x2f + uf)
+        # Samples head..size-1 are past the warm-up: M, N and Theta_hat are updated there.
+        head = min(max(self._warmup_samples - k0, 0), size)
+        auxiliary = np.array([self._m11, self._m12, self._m22, self._n1, self._n2])
+        target = (x2[head:] - x2f[head:]) * self._inv_kf - self.b11 * uf[head:]
+        x1f_t, x2f_t = x1f[head:], x2f[head:]
+        integrands = np.column_stack([x2f_t * x2f_t, x2f_t * x1f_t, x1f_t * x1f_t,
+                                      -x2f_t * target, -x1f_t * target])
+        forget, forget_half_tau, half_tau = self._forget, self._forget_half_tau, self._half_tau
+        if k0 + head == self._warmup_samples:
+            # the first sample of the adaptation only records its integrand
+            integrated = np.vstack([auxiliary[None, :], filter_ramps(
+                integrands[1:], auxiliary, integrands[0], forget, forget_half_tau,
+                half_tau)]) if integrands.shape[0] else integrands
+        else:
+            previous = np.array([self._p11, self._p12, self._p22, self._q1, self._q2])
+            integrated = filter_ramps(integrands, auxiliary, previous, forget,
+                                      forget_half_tau, half_tau)
+        m11, m12, m22, n1, n2 = integrated.T
+        g1, g2 = self._sqrt_gamma1, self._sqrt_gamma2
+        cos, sin, e_large, e_small, d_large, d_small, excitation = _adaptation_coefficients(
+            m11, m12, m22, n1, n2, g1, g2, self.sample_period_s, self._law_sign)
+        frozen = excitation < self.gains.excitation_threshold
+        finite[head:] &= np.isfinite(integrated.sum(axis=1) + integrands.sum(axis=1)
+                                     + excitation)
+        usable = leading_true(finite)
+        t1, t2 = self._theta1, self._theta2
+        adapted1: list[float] = []
+        adapted2: list[float] = []
+        isfinite = math.isfinite
+        tail = max(usable - head, 0)
+        for c, s, el, es, dl, ds, hold in zip(
+                cos[:tail].tolist(), sin[:tail].tolist(), e_large[:tail].tolist(),
+                e_small[:tail].tolist(), d_large[:tail].tolist(), d_small[:tail].tolist(),
+                frozen[:tail].tolist()):
+            if not hold:
+                # _adaptation_step from its eigenbasis on, in the same arithmetic
+                phi1 = t1 / g1
+                phi2 = t2 / g2
+                psi_large = el * (c * phi1 + s * phi2) + dl
+                psi_small = es * (c * phi2 - s * phi1) + ds
+                new1 = g1 * (c * psi_large - s * psi_small)
+                new2 = g2 * (s * psi_large + c * psi_small)
+                if not (isfinite(new1) and isfinite(new2)):
+                    break
+                t1, t2 = new1, new2
+            adapted1.append(t1)
+            adapted2.append(t2)
+        done = min(usable, head) + len(adapted1)
+        theta1 = np.full(done, self._theta1)
+        theta2 = np.full(done, self._theta2)
+        theta1[head:] = adapted1
+        theta2[head:] = adapted2
+        if done:
+            last = done - 1
+            self._x1f, self._x2f, self._uf = float(x1f[last]), float(x2f[last]), float(uf[last])
+            self._x1_prev, self._x2_prev = float(x1[last]), float(x2[last])
+            if last >= head:
+                (self._m11, self._m12, self._m22, self._n1, self._n2) = integrated[
+                    last - head].tolist()
+                (self._p11, self._p12, self._p22, self._q1, self._q2) = integrands[
+                    last - head].tolist()
+                self.excitation_level = float(excitation[last - head])
+                self.frozen = bool(frozen[last - head])
+            else:
+                self.frozen = True
+            self._theta1, self._theta2 = float(theta1[last]), float(theta2[last])
+            self.sample_index = k0 + done
+        omega = np.sqrt(np.maximum(theta2, 0.0))
+        zeta = np.divide(theta1, 2.0 * omega, out=np.zeros(done), where=omega > 0.0)
+        return np.column_stack([theta1, theta2, omega, zeta])
 
 
 class OneModeChain:
@@ -602,15 +768,40 @@ class OneModeChain:
         return np.array([self._x1, self._x2] + self.estimator._outputs())
 
     def batch(self, y_tip_m: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
-        """N samples -> (N, 6); identical to repeated :meth:`step`. ``u`` may be a scalar."""
+        """N samples -> (N, 6); identical to repeated :meth:`step`. ``u`` may be a scalar.
+
+        The differentiator runs in its tight loop over the samples the chain accepts, then
+        the estimator's ``batch`` over those the differentiator accepts, as ``step`` does.
+        """
         y = np.asarray(y_tip_m, dtype=float).reshape(-1)
         voltage = np.broadcast_to(np.asarray(u, dtype=float), y.shape)
-        out = np.empty((y.size, 6))
-        advance = self._advance
-        outputs = self.estimator._outputs
-        for k, (a, b) in enumerate(zip(y.tolist(), voltage.tolist())):
-            advance(a, b)
-            out[k, 0] = self._x1
-            out[k, 1] = self._x2
-            out[k, 2:] = outputs()
-        return out
+        previous = np.array([self._x1, self._x2] + self.estimator._outputs())
+        accepted = np.isfinite(y) & np.isfinite(voltage)
+        index = np.flatnonzero(accepted)
+        self._refused += y.size - index.size
+        z0, z1, refused = self.differentiator._advance_all(y[index].tolist())
+        if refused:
+            accepted[index[refused]] = False
+            index = np.delete(index, refused)
+            z0 = np.delete(np.array(z0), refused)
+            z1 = np.delete(np.array(z1), refused)
+        inverse = 1.0 / self.output_gain
+        u_held = voltage[index]
+        with np.errstate(over='ignore', invalid='ignore'):  # as float arithmetic in step
+            x1 = np.asarray(z0, dtype=float) * inverse
+            x2 = np.asarray(z1, dtype=float) * inverse
+            if self.align_half_sample and index.size:
+                x1_in = 0.5 * (x1 + np.concatenate([[self._x1_prev], x1[:-1]]))
+                u_in = 0.5 * (u_held + np.concatenate([[self._u_prev], u_held[:-1]]))
+                if not self._started:
+                    x1_in[0], u_in[0] = x1[0], u_held[0]
+            else:
+                x1_in, u_in = x1, u_held
+        rows = np.column_stack([x1, x2, self.estimator.batch(x1_in, x2, u_in)])
+        if index.size:
+            self._x1, self._x2 = float(x1[-1]), float(x2[-1])
+            self._x1_prev, self._u_prev = float(x1[-1]), float(u_held[-1])
+            self._started = True
+        if index.size == y.size:
+            return rows
+        return hold_refused(rows, accepted, previous)

@@ -39,6 +39,8 @@ from numpy.typing import ArrayLike, NDArray
 import scipy.linalg
 from scipy.linalg import lapack
 
+from beam_estimation.batching import advance_span, filter_ramps, leading_true, run_in_spans
+
 THESIS_RBF_CENTRES = np.array(
     [[-10.0, -10.0], [-5.0, -5.0], [0.0, 0.0], [5.0, 5.0], [10.0, 10.0]])
 """Centres mu_i of the Section 5.5 simulation, one row [x1 [m], x2 [m/s]] per neuron."""
@@ -183,6 +185,10 @@ class _SampledEstimator:
     def batch(self, x1: ArrayLike, x2: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
         """``step`` over arrays of samples, continuing from the current state.
 
+        The recursions run vectorised over spans of samples (see
+        :mod:`beam_estimation.batching`); a sample whose update would not be finite, and the
+        first sample after a reset, take :meth:`step`'s scalar path.
+
         Parameters
         ----------
         x1, x2, u : array_like
@@ -198,9 +204,40 @@ class _SampledEstimator:
                                               np.asarray(u, dtype=float))
         if x1_a.ndim != 1:
             raise ValueError(f'x1, x2 and u must be 1-D sample arrays, got shape {x1_a.shape}')
-        step = self._step
-        rows = [step(a, b, c) for a, b, c in zip(x1_a.tolist(), x2_a.tolist(), u_a.tolist())]
-        return np.array(rows, dtype=float).reshape(len(rows), len(self.channel_names))
+        out = np.empty((x1_a.shape[0], len(self.channel_names)))
+
+        def scalar(k: int) -> None:
+            out[k] = self._step(float(x1_a[k]), float(x2_a[k]), float(u_a[k]))
+
+        def span(start: int, stop: int) -> int:
+            x1_s, x2_s, u_s = x1_a[start:stop], x2_a[start:stop], u_a[start:stop]
+            end, done = advance_span((x1_s, x2_s, u_s), self._finite_inputs(x1_s, x2_s, u_s),
+                                     self._advance_accepted, np.array(self._output),
+                                     out[start:stop])
+            self.rejected_updates += end - done
+            if done:
+                self.samples += done
+                self._output = tuple(out[start + end - 1].tolist())
+            return start + end
+
+        with np.errstate(over='ignore', invalid='ignore'):
+            # The first accepted sample after a reset sets the initial states: scalar path.
+            run_in_spans(x1_a.shape[0], scalar, span, lambda: not self.samples)
+        return out
+
+    def _finite_inputs(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
+                       u: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """The samples :meth:`step` does not refuse for a non-finite input."""
+        return np.isfinite(x1 + x2 + u)
+
+    def _advance_accepted(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
+                          u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Advance over samples with finite inputs (not the first after a reset).
+
+        Returns the outputs of the leading samples whose updates are finite, one row each,
+        and leaves the state after the last of them (the counters are the caller's).
+        """
+        raise NotImplementedError
 
     def _refuse(self) -> tuple[float, ...]:
         self.rejected_updates += 1
@@ -317,6 +354,22 @@ class USDE(_SampledEstimator):
         self.samples += 1
         self._output = (estimate,)
         return self._output
+
+    def _advance_accepted(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
+                          u: NDArray[np.float64]) -> NDArray[np.float64]:
+        decay, prev, now = self._decay, self._weight_prev, self._weight_now
+        x1f = filter_ramps(x1, self._x1f, self._x1_prev, decay, prev, now)
+        x2f = filter_ramps(x2, self._x2f, self._x2_prev, decay, prev, now)
+        uf = filter_ramps(u, self._uf, 0.0, decay, 0.0, self._weight_held)
+        model = self.model
+        estimate = ((x2 - x2f) * self._inv_kf + model.stiffness * x1f + model.damping * x2f
+                    - model.input_gain * uf)
+        done = leading_true(np.isfinite(estimate + x1f + x2f + uf))
+        if done:
+            last = done - 1
+            self._x1f, self._x2f, self._uf = float(x1f[last]), float(x2f[last]), float(uf[last])
+            self._x1_prev, self._x2_prev = float(x1[last]), float(x2[last])
+        return estimate[:done, None]
 
 
 class ExtendedStateObserver(_SampledEstimator):
@@ -454,6 +507,53 @@ class ExtendedStateObserver(_SampledEstimator):
         self._output = output
         return output
 
+    def _finite_inputs(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
+                       u: NDArray[np.float64]) -> NDArray[np.bool_]:
+        if self.use_measured_velocity:
+            return np.isfinite(x1 + x2 + u)
+        return np.isfinite(x1 + u)
+
+    def _advance_accepted(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
+                          u: NDArray[np.float64]) -> NDArray[np.float64]:
+        # The high-gain observer amplifies round-off in x1_hat by about omega_o^2 into
+        # x3_hat, so this loop repeats the arithmetic of _step exactly (same products, summed
+        # in the same order) rather than reordering it into vectorised blocks.
+        isfinite = math.isfinite
+        x1_list, u_list = x1.tolist(), u.tolist()
+        s0, s1, s2 = self._state
+        rows: list[tuple[float, float, float]] = []
+        append = rows.append
+        if self.use_measured_velocity:
+            (a0, a1, a2, a3, a4, a5, a6, a7), (b0, b1, b2, b3, b4, b5, b6, b7), (
+                c0, c1, c2, c3, c4, c5, c6, c7) = self._rows
+            p1, p2 = self._measured_prev
+            for m1, m2, v in zip(x1_list, x2.tolist(), u_list):
+                n0 = a0 * s0 + a1 * s1 + a2 * s2 + a3 * p1 + a4 * p2 + a5 * m1 + a6 * m2 + a7 * v
+                n1 = b0 * s0 + b1 * s1 + b2 * s2 + b3 * p1 + b4 * p2 + b5 * m1 + b6 * m2 + b7 * v
+                n2 = c0 * s0 + c1 * s1 + c2 * s2 + c3 * p1 + c4 * p2 + c5 * m1 + c6 * m2 + c7 * v
+                if not isfinite(n2 + n0 + n1):
+                    break
+                s0, s1, s2, p1, p2 = n0, n1, n2, m1, m2
+                append((n2, n0, n1))
+            measured_prev: tuple[float, ...] = (p1, p2)
+        else:
+            (a0, a1, a2, a3, a4, a5), (b0, b1, b2, b3, b4, b5), (
+                c0, c1, c2, c3, c4, c5) = self._rows
+            (p1,) = self._measured_prev
+            for m1, v in zip(x1_list, u_list):
+                n0 = a0 * s0 + a1 * s1 + a2 * s2 + a3 * p1 + a4 * m1 + a5 * v
+                n1 = b0 * s0 + b1 * s1 + b2 * s2 + b3 * p1 + b4 * m1 + b5 * v
+                n2 = c0 * s0 + c1 * s1 + c2 * s2 + c3 * p1 + c4 * m1 + c5 * v
+                if not isfinite(n2 + n0 + n1):
+                    break
+                s0, s1, s2, p1 = n0, n1, n2, m1
+                append((n2, n0, n1))
+            measured_prev = (p1,)
+        if rows:
+            self._state = (s0, s1, s2)
+            self._measured_prev = measured_prev
+        return np.array(rows, dtype=float).reshape(len(rows), 3)
+
 
 class RBFNetworkEstimator(_SampledEstimator):
     """Radial basis function network estimate of Fw, (5.13)-(5.19).
@@ -551,6 +651,10 @@ class RBFNetworkEstimator(_SampledEstimator):
         decay, prev, now, _ = _first_order_filter_coefficients(1.0 / rate, h)
         self._p_decay, self._p_prev, self._p_now = decay, prev / rate, now / rate
         self._inv_width_sq = 1.0 / self.widths ** 2
+        self._neg_inv_width_sq = -self._inv_width_sq
+        self._centre_x1 = centre_array[:, 0].copy()
+        self._centre_x2 = centre_array[:, 1].copy()
+        self._half_period = 0.5 * h
         # The state is kept scaled by G = Gamma_w^(1/2): S = G P G, R = G Q, z = G^-1 W_hat,
         # so that z' = -(S z - R) has the symmetric matrix the exact step diagonalises.
         self._gain_sqrt = np.sqrt(self.learning_gain)
@@ -590,6 +694,13 @@ class RBFNetworkEstimator(_SampledEstimator):
         self._outer_prev = np.zeros((n, n))
         self._target_state_prev = 0.0
 
+    def _scaled_regressor(self, x1: ArrayLike, x2: ArrayLike) -> NDArray[np.float64]:
+        """G Psi(uw): for one sample (floats) (n,); for columns of samples (m, 1) (m, n)."""
+        offset1 = x1 - self._centre_x1
+        offset2 = x2 - self._centre_x2
+        return self._gain_sqrt * np.exp((offset1 * offset1 + offset2 * offset2)
+                                        * self._neg_inv_width_sq)
+
     def _step(self, x1: float, x2: float, u: float) -> tuple[float, ...]:
         if not math.isfinite(x1 + x2 + u):
             return self._refuse()
@@ -606,17 +717,22 @@ class RBFNetworkEstimator(_SampledEstimator):
         held = model.input_gain * u
         if not math.isfinite(target_state - held):
             return self._refuse()
-        psi = self._gain_sqrt * self.regressor(x1, x2)
-        outer = np.outer(psi, psi)
+        if abs(x1) + abs(x2) < 1e150:
+            psi = self._scaled_regressor(x1, x2)
+        else:
+            with np.errstate(over='ignore'):  # |uw - mu|^2 = inf: Psi = 0
+                psi = self._scaled_regressor(x1, x2)
+        outer = psi[:, None] * psi
         weights = self._scaled_weights
         p, q = self._scaled_p, self._scaled_q
         if self.samples:
-            p = self._p_decay * p + self._p_prev * self._outer_prev + self._p_now * outer
-            q = (self._p_decay * q
-                 + self._p_prev * (self._target_state_prev - held) * self._scaled_psi_prev
-                 + self._p_now * (target_state - held) * psi)
-            weights = self._advance_weights(weights, 0.5 * (self._scaled_p + p),
-                                            0.5 * (self._scaled_q + q))
+            # (P in the operation order of scipy.signal.lfilter, which batch uses)
+            p_decay = self._p_decay
+            p = (self._p_prev * self._outer_prev + p_decay * p) + self._p_now * outer
+            q = p_decay * q + ((self._p_prev * (self._target_state_prev - held))
+                               * self._scaled_psi_prev
+                               + (self._p_now * (target_state - held)) * psi)
+            weights = self._advance_weights(weights, self._scaled_p + p, self._scaled_q + q)
         estimate = float(psi @ weights)
         if not math.isfinite(estimate + x2f + float(weights.sum())):
             return self._refuse()
@@ -628,18 +744,87 @@ class RBFNetworkEstimator(_SampledEstimator):
         self._output = (estimate,)
         return self._output
 
-    def _advance_weights(self, weights: NDArray[np.float64], p: NDArray[np.float64],
-                         q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Exact solution of z' = -(S z - R) over one period for constant S, R (scaled)."""
-        eigenvalues, vectors, info = lapack.dsyevd(p)
+    def _advance_weights(self, weights: NDArray[np.float64], p_sum: NDArray[np.float64],
+                         q_sum: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Exact solution of z' = -(S z - R) over one period for constant S, R (scaled).
+
+        S = p_sum / 2 and R = q_sum / 2, the means over the step; the halving is folded
+        into h / 2 (exact in binary). With S = V diag(lambda) V^T and x = lambda h,
+        z_k = V diag(e^-x) V^T z_(k-1) + V diag(h (1 - e^-x)/x) V^T R.
+        """
+        # The lower triangle, as numpy.linalg.eigh in batch reads it.
+        eigenvalues, vectors, info = lapack.dsyevd(p_sum, lower=1)
         if info != 0:
             return np.full_like(weights, np.nan)
+        # C order, as numpy.linalg.eigh returns them: the products then round alike.
+        vectors = np.ascontiguousarray(vectors)
         # lambda >= 0 up to round-off; phi1(x) = (1 - e^-x)/x -> 1 as x -> 0 from the clamp.
-        x = np.maximum(eigenvalues * self.sample_period_s, 1e-300)
+        half_period = self._half_period
+        x = np.maximum(eigenvalues * half_period, 1e-300)
         decay_minus_one = np.expm1(-x)
-        coordinates = ((decay_minus_one + 1.0) * (weights @ vectors)
-                       - (self.sample_period_s * decay_minus_one / x) * (q @ vectors))
-        return vectors @ coordinates
+        transition = (vectors * (decay_minus_one + 1.0)) @ vectors.T
+        offset = vectors @ ((half_period * decay_minus_one / x) * (q_sum @ vectors))
+        return transition @ weights - offset
+
+    def _advance_accepted(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
+                          u: NDArray[np.float64]) -> NDArray[np.float64]:
+        # Everything but the weights is an explicit function of the samples or a linear
+        # filter of them, stacked; the weights, linear in themselves, step in a short loop.
+        model = self.model
+        x2f = filter_ramps(x2, self._x2f, self._x2_prev, self._decay, self._weight_prev,
+                           self._weight_now)
+        target_state = (x2 - x2f) * self._inv_kf + model.stiffness * x1 + model.damping * x2
+        held = model.input_gain * u
+        m = leading_true(np.isfinite(target_state - held))
+        x1, x2, x2f, target_state, held = x1[:m], x2[:m], x2f[:m], target_state[:m], held[:m]
+        psi = self._scaled_regressor(x1[:, None], x2[:, None])
+        outer = psi[:, :, None] * psi[:, None, :]
+        p_decay = self._p_decay
+        p = filter_ramps(outer, self._scaled_p, self._outer_prev, p_decay, self._p_prev,
+                         self._p_now)
+        psi_prev = np.vstack([self._scaled_psi_prev[None, :], psi[:-1]])
+        target_prev = np.concatenate([[self._target_state_prev], target_state[:-1]])
+        q_forcing = ((self._p_prev * (target_prev - held))[:, None] * psi_prev
+                     + (self._p_now * (target_state - held))[:, None] * psi)
+        q = filter_ramps(q_forcing, self._scaled_q, 0.0, p_decay, 0.0, 1.0)
+        p_sum = np.concatenate([self._scaled_p[None], p[:-1]]) + p
+        q_sum = np.vstack([self._scaled_q[None, :], q[:-1]]) + q
+        try:
+            eigenvalues, vectors = np.linalg.eigh(p_sum)
+        except np.linalg.LinAlgError:
+            return np.empty((0, 1))
+        # _advance_weights, all but its last line stacked. Stacked matmul gives the bits of
+        # the single products (einsum would not): batch repeats step exactly, even where
+        # the nearly singular S of the thesis centres amplifies round-off.
+        half_period = self._half_period
+        x = np.maximum(eigenvalues * half_period, 1e-300)
+        decay_minus_one = np.expm1(-x)
+        transitions = (vectors * (decay_minus_one + 1.0)[:, None, :]) @ np.swapaxes(
+            vectors, 1, 2)
+        gains = (half_period * decay_minus_one / x) * (q_sum[:, None, :] @ vectors)[:, 0]
+        offsets = (vectors @ gains[:, :, None])[..., 0]
+        weights = np.empty_like(offsets)
+        z = self._scaled_weights
+        matmul = np.matmul
+        for transition, offset, row in zip(transitions, offsets, weights):
+            matmul(transition, z, out=row)
+            row -= offset
+            z = row
+        estimate = (psi[:, None, :] @ weights[:, :, None])[:, 0, 0]
+        # Conservative: a sum of a few terms below 1e300 cannot overflow in any order, so
+        # step's check (summed in its own order) passes too; the rest take the scalar path.
+        finite = (np.isfinite(estimate + x2f + weights.sum(axis=1))
+                  & (np.abs(weights).max(axis=1) < 1e300) & (np.abs(estimate) < 1e300)
+                  & (np.abs(x2f) < 1e300))
+        done = leading_true(finite)
+        if done:
+            last = done - 1
+            self._scaled_p, self._scaled_q = p[last].copy(), q[last].copy()
+            self._scaled_weights = weights[last].copy()
+            self._x2f, self._x2_prev = float(x2f[last]), float(x2[last])
+            self._scaled_psi_prev, self._outer_prev = psi[last].copy(), outer[last].copy()
+            self._target_state_prev = float(target_state[last])
+        return estimate[:done, None]
 
 
 def _positive(name: str, value: float) -> float:

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from beam_estimation.batching import hold_refused
 from beam_estimation.differentiator import LevantDifferentiator
 
 VELOCITY_SOURCES = ('euler', 'levant')
@@ -67,5 +68,25 @@ class VelocitySource:
 
     def batch(self, x1: ArrayLike) -> NDArray[np.float64]:
         """``step`` over an array: (N, 2)."""
-        return np.array([self.step(v) for v in np.asarray(x1, dtype=float).tolist()]
-                        ).reshape(-1, 2)
+        samples = np.asarray(x1, dtype=float).reshape(-1)
+        if self._levant is not None:
+            return self._levant.batch(samples)
+        accepted = np.isfinite(samples)
+        index = np.flatnonzero(accepted)
+        values = samples[index]
+        previous = self._previous
+        rates = np.empty(values.size)
+        if values.size:
+            with np.errstate(over='ignore', invalid='ignore'):  # as float arithmetic in step
+                rates[1:] = (values[1:] - values[:-1]) / self.sample_period_s
+            first = float(values[0])
+            rates[0] = 0.0 if previous is None else (first - previous) / self.sample_period_s
+        rows = np.column_stack([values, rates])
+        if index.size != samples.size:
+            # A refused sample repeats the previous values.
+            held = np.array([0.0 if previous is None else previous, self._last_rate])
+            rows = hold_refused(rows, accepted, held)
+        if values.size:
+            self._previous = float(values[-1])
+            self._last_rate = float(rates[-1])
+        return rows
