@@ -36,6 +36,12 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         (spin or rclpy.spin)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception as error:  # noqa: BLE001 - only a race with shutdown is forgiven
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down while a callback was running: a clean stop.
+        sys.stderr.write(f'{name}: stopped during a callback ({type(error).__name__}: '
+                         f'{error})\n')
     finally:
         if node is not None:
             node.destroy_node()
