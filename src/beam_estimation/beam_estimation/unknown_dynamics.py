@@ -29,6 +29,7 @@ the last accepted one.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 import math
 import numbers
@@ -132,7 +133,7 @@ def usde_error_bound(time_s: ArrayLike, filter_time_constant_s: float,
     return np.sqrt(error0 ** 2 * np.exp(-t / kf) + (kf * bound) ** 2)
 
 
-class _SampledEstimator:
+class _SampledEstimator(ABC):
     """Counters, validation and ``batch`` shared by the estimators of this module."""
 
     channel_names: tuple[str, ...] = ()
@@ -230,6 +231,7 @@ class _SampledEstimator:
         """The samples :meth:`step` does not refuse for a non-finite input."""
         return np.isfinite(x1 + x2 + u)
 
+    @abstractmethod
     def _advance_accepted(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
                           u: NDArray[np.float64]) -> NDArray[np.float64]:
         """Advance over samples with finite inputs (not the first after a reset).
@@ -237,17 +239,18 @@ class _SampledEstimator:
         Returns the outputs of the leading samples whose updates are finite, one row each,
         and leaves the state after the last of them (the counters are the caller's).
         """
-        raise NotImplementedError
 
     def _refuse(self) -> tuple[float, ...]:
         self.rejected_updates += 1
         return self._output
 
+    @abstractmethod
     def _step(self, x1: float, x2: float, u: float) -> tuple[float, ...]:
-        raise NotImplementedError
+        """One accepted or refused sample (the estimator's own update)."""
 
+    @abstractmethod
     def _reset_state(self, keep_parameters: bool) -> None:
-        raise NotImplementedError
+        """Restart the estimator's own state."""
 
 
 class USDE(_SampledEstimator):
