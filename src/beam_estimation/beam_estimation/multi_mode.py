@@ -60,16 +60,22 @@ to the residual above, and the quadrature error moves no fixed point.
 Gains at 1e22-1e24. H is never formed. Its inverse obeys the linear (4.23),
 d/dt H^-1 = -gamma H^-1 + Psi Psi^T, from H^-1(0) = H(0)^-1 (1e-22, 1e-23). Likewise (4.27) is
 propagated as the information matrix Gamma2^-1, with (Gamma2^-1)' = Psi Psi^T. Every linear
-solve is done after symmetric diagonal (Jacobi) scaling. With the Table 4.1 data at 10 s the
+solve is done with symmetric diagonal (Jacobi) scaling. With the Table 4.1 data at 10 s the
 scaled H^-1 and P have condition numbers of 1.5e4 and 1.8e5, the raw ones 1e13 and 1e14
-(their diagonals span ten decades).
+(their diagonals span ten decades). The symmetric positive definite matrices (P, E,
+H^-1 + Gamma dt P, Gamma2^-1) are factored by Cholesky as they are, which is the scaled
+computation: Cholesky does not pivot, and each of its operations, and of the triangular
+solves, commutes with a diagonal scaling by powers of two, so the result has the bits of the
+solve with D^-1 A D^-1, D = diag(A)^1/2 rounded to powers of two. The non-symmetric system of
+a per-parameter Gamma is scaled explicitly and solved by LU.
 
 Update laws. Each is solved over a step exactly, or by an A-stable implicit step:
 
 - adaptive: backward Euler of (4.20) with H, P, Q at t_k, which is linear in Theta_hat:
   (H^-1 Gamma^-1 + dt P) Theta_k = H^-1 Gamma^-1 Theta_(k-1) + dt Q. It is L-stable, which
   matters because Gamma H P reaches 800 1/s and grows when excitation fades. Its fixed point
-  is exactly P^-1 Q.
+  is exactly P^-1 Q. A scalar Gamma (the thesis's) is multiplied through:
+  (H^-1 + Gamma dt P) Theta_k = H^-1 Theta_(k-1) + Gamma dt Q, symmetric positive definite.
 - gradient: (4.26) with Psi and y held at their t_k values has the exact solution
   Theta_k = Theta_(k-1) + Gamma1 Psi (1 - e^(-rho dt)) / rho e_k, where rho = Psi^T Gamma1 Psi
   and e_k = y_k - Psi^T Theta_(k-1). At the thesis gains rho dt reaches about 0.6 at 10 kHz
@@ -79,20 +85,25 @@ Update laws. Each is solved over a step exactly, or by an A-stable implicit step
   solution, with no gain windup.
 
 Extraction (4.9)-(4.11). The roots of s^(2n) + a_(2n-1) s^(2n-1) + ... + a_0 are the
-eigenvalues of the companion matrix, rescaled by a power of two to unit root size. They
-must form n complex pairs in the open left half plane with zeta < 0.99
-(:data:`MAX_DAMPING_RATIO`). Then omega_i = |p_i| and zeta_i = -Re p_i / |p_i|, sorted by
+eigenvalues of the companion matrix of the polynomial in s / 2^e, e = max_i ceil(f_i / i)
+from the binary exponents f_i of the a_i, so 2^e is within a factor 4 of the root size and
+the rescaling is exact. They must form n complex pairs in the open left half plane with
+zeta < 0.99 (:data:`MAX_DAMPING_RATIO`); a coefficient <= 0 rules that out (its roots are
+not all in the open left half plane), and such a Theta_hat is rejected before the
+eigenvalues are computed. Then omega_i = |p_i| and zeta_i = -Re p_i / |p_i|, sorted by
 omega. b_bar is the Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i prod_(j != i)
 (s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar = [-2, 2] that is exactly
 (4.10)-(4.11). If the roots fail the test, the estimator publishes the last valid modal
 values (zeros before the first) and sets ``modal_valid`` to 0. The published vector is
-always finite.
+always finite. ``modal_every_n_samples`` = N > 1 runs the extraction only at every N-th
+sample and holds the modal channels in between (:class:`EstimatorSettings`).
 
 Excitation monitor and freezing. ``lambda_min_P`` is lambda_min(P) of (4.12), Lemma 4.1's
 test. P mixes units, so its value depends on the units of u and y. With the Table 4.1 data
 lambda_min(P) = 5e-25, while the error bound of a plain ``eigvalsh``, eps ||P||, is 1.5e-26.
-It is therefore computed as 1 / lambda_max(P^-1), with P^-1 from the Jacobi-scaled matrix;
-this agrees with a long-double Jacobi reference to 1e-12.
+It is therefore computed as 1 / lambda_max(P^-1), from the Cholesky factor of P (the scaled
+computation, above): the largest eigenvalue of L^-1 L^-T, P = L L^T (LAPACK dsygv on the
+pencil (I, P)). This agrees with a long-double Jacobi reference to 1e-12.
 
 Freezing policy: adaptation is frozen at every sample where the monitored level
 (``excitation_level``) is below ``freeze_threshold``. While frozen, Theta_hat is held, and
@@ -113,6 +124,15 @@ Gamma1^(1/2) Psi Psi^T Gamma1^(1/2) averages 5e-3 1/s. The LS prior
 Gamma2(0)^-1 = 1e-23 diag(1, 1, 1, 0.1, ...) with Theta_hat(0) = 0 biases the poorly excited
 directions. So neither baseline reproduces its Table 4.1 row, while the adaptive law comes
 within 3e-8 of the true omega and zeta, closer than the thesis's own row.
+
+Cost. A step is about 35 us for n = 2 (``bench/bench_estimation_multi_mode.py``), about 20 %
+of it numpy's per-call overhead on 7 x 7 arrays and most of the rest three LAPACK calls
+(lambda_min, the law's solve, the companion roots). The regressor runs as straight-line
+Python generated from its coefficients; the memories are stacked and advanced by one
+expression; the LAPACK routines are called without np.linalg's wrappers; the extraction runs
+in Python floats and is skipped while Theta_hat is held. :meth:`MultiModeEstimator.batch`
+vectorises the filters, the memories and the extraction, and calls the same per-matrix
+LAPACK routines as the step, so that batch equals repeated step bit for bit.
 """
 
 from __future__ import annotations
@@ -120,6 +140,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -145,6 +166,9 @@ out as pairs with zeta = 1 - O(eps^(1/2n))."""
 
 _COMPLEX_PAIR_TOLERANCE = math.sqrt(1.0 - MAX_DAMPING_RATIO ** 2)
 """A root counts as one of a mode pair if |Im p| > this times |p|, i.e. zeta < 0.99."""
+
+_MAX_EXPONENT = 1000
+"""A root size beyond 2^(+-1000) rad/s is no mode (and its squares would not be finite)."""
 
 FloatArray = NDArray[np.float64]
 
@@ -282,9 +306,9 @@ class _ModalExtractor:
     """(4.9)-(4.11) for many Theta at once (``__call__``) or for one (:meth:`one`).
 
     Both forms perform the same IEEE operations: the polynomial is rescaled by a power of
-    two (exact), the roots come from the same LAPACK call, |p| from ``np.abs`` and b_bar from
-    one Householder routine, so step and batch agree to the bit. Invalid rows hold NaN. The
-    caller sets ``np.errstate``.
+    two found from the binary exponents of its coefficients (exact), the roots come from the
+    same LAPACK routine, |p| from ``np.abs`` and b_bar from one Householder routine, so step
+    and batch agree to the bit. Invalid rows hold NaN. The caller sets ``np.errstate``.
     """
 
     def __init__(self, n_modes: int, filter_pole_rad_s: float,
@@ -298,31 +322,40 @@ class _ModalExtractor:
         self.shape_list = shapes.tolist()
         self.order = 2 * n
         self.k = filter_coefficients(n, filter_pole_rad_s)
+        self.k_list = self.k.tolist()
         self.powers = np.arange(1, self.order + 1)
-        self.inverse_powers = 1.0 / self.powers
+        self.power_list = self.powers.tolist()
         self.companion = np.eye(self.order, k=-1)
+        self._invalid = (math.nan,) * (3 * n), False
+        self._companion = self.companion.copy()      # reused by one(); LAPACK copies it
 
-    def _scaled(self, a: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Coefficients of the polynomial in sigma = s / 2^e, with 2^e near its root size.
+    def _exponents(self, a: FloatArray) -> NDArray[np.int_]:
+        """e (K,) with 2^e in [b, 4 b), b = max_i |a_i|^(1/i) (the root size); 0 if a = 0.
 
-        a (..., 2n) -> (scaled (..., 2n), scale (...)); non-finite rows give NaN.
+        From the binary exponents f_i of a_i alone, e = max_i ceil(f_i / i), so that it is
+        exact and the same in :meth:`one`. Rows must be finite.
         """
-        bound = (np.abs(a) ** self.inverse_powers).max(axis=-1)   # Fujiwara's root bound
-        usable = np.isfinite(bound) & (bound > 0.0)
-        exponent = np.frexp(np.where(usable, bound, 1.0))[1]
-        scaled = np.ldexp(a, -exponent[..., None] * self.powers)   # exact powers of two
-        return (np.where(np.isfinite(bound)[..., None], scaled, np.nan),
-                np.ldexp(1.0, exponent))
+        mantissa, binary = np.frexp(a)
+        ceiling = -((-binary) // self.powers)
+        lowest = np.iinfo(ceiling.dtype).min
+        exponent = np.where(mantissa != 0.0, ceiling, lowest).max(axis=1)
+        return np.where(exponent == lowest, 0, exponent)
 
     def __call__(self, rows: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         n, order = self.n_modes, self.order
         count = rows.shape[0]
         values = np.full((count, 3 * n), np.nan)
-        scaled, scale = self._scaled(self.k[None, :] - rows[:, order - 1:])
-        finite = np.isfinite(scaled).all(axis=1) & np.isfinite(rows).all(axis=1)
-        companion = np.repeat(self.companion[None], count, axis=0)
-        companion[:, 0, :] = -np.where(finite[:, None], scaled, 0.0)
-        roots = _eigenvalues(companion) * scale[:, None]
+        a = self.k[None, :] - rows[:, order - 1:]
+        # Roots in the open left half plane need positive coefficients (and finite ones).
+        finite = ((a > 0.0) & (a < np.inf)).all(axis=1)
+        exponent = self._exponents(np.where(finite[:, None], a, 0.0))
+        finite &= np.abs(exponent) < _MAX_EXPONENT
+        exponent = np.where(finite, exponent, 0)
+        scaled = np.ldexp(a[finite], -exponent[finite, None] * self.powers)  # exact
+        companion = np.repeat(self.companion[None], scaled.shape[0], axis=0)
+        companion[:, 0, :] = -scaled
+        roots = np.full((count, order), np.nan + 0j)
+        roots[finite] = _eigenvalues(companion)         # of the polynomial in s / 2^e
         magnitude = np.abs(roots)
         imag = roots.imag
         tolerance = _COMPLEX_PAIR_TOLERANCE * magnitude
@@ -332,8 +365,9 @@ class _ModalExtractor:
         # Upper-half roots sorted by |p|: the modes in order of frequency (ties: lower index).
         key = np.where(imag > tolerance, magnitude, np.inf)
         pick = np.argsort(key, axis=1, kind='stable')[:, :n]
-        omega = np.take_along_axis(magnitude, pick, axis=1)
-        real = np.take_along_axis(roots.real, pick, axis=1)
+        scale = np.ldexp(1.0, exponent)[:, None]
+        omega = np.take_along_axis(magnitude, pick, axis=1) * scale
+        real = np.take_along_axis(roots.real, pick, axis=1) * scale
         zeta = -real / omega
         columns = _design_columns([-2.0 * real[:, j] for j in range(n)],
                                   [omega[:, j] * omega[:, j] for j in range(n)],
@@ -341,44 +375,112 @@ class _ModalExtractor:
         gains = _householder_least_squares(columns, [rows[:, m] for m in range(order - 1)],
                                            np.sqrt, np.where)
         gain_array = np.stack(gains, axis=1)
-        valid &= np.isfinite(gain_array).all(axis=1)
+        valid &= np.isfinite(gain_array).all(axis=1) & np.isfinite(zeta).all(axis=1)
         values[valid] = np.concatenate([omega, zeta, gain_array], axis=1)[valid]
         return values, valid
 
-    def one(self, theta: FloatArray) -> tuple[FloatArray, bool]:
-        """:meth:`__call__` for a single Theta (4n - 1,), without the array overhead."""
+    def one(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
+        """:meth:`__call__` for a single Theta (4n - 1 floats), in Python floats where it can:
+        ((omega, zeta, b_bar), valid), NaN where not valid."""
         n, order = self.n_modes, self.order
-        invalid = np.full(3 * n, np.nan), False
-        scaled, scale = self._scaled(self.k - theta[order - 1:])
-        if not (np.isfinite(scaled).all() and np.isfinite(theta).all()):
-            return invalid
-        companion = self.companion.copy()
-        companion[0, :] = -scaled
-        try:
-            roots = np.linalg.eigvals(companion[None])[0].astype(complex) * scale
-        except np.linalg.LinAlgError:
-            return invalid
-        magnitude = np.abs(roots).tolist()
-        upper, lower = [], 0
-        for root, size in zip(roots.tolist(), magnitude):
-            if not (math.isfinite(size) and root.real < 0.0):
-                return invalid
-            if root.imag > _COMPLEX_PAIR_TOLERANCE * size:
-                upper.append((size, root.real))
-            elif root.imag < -_COMPLEX_PAIR_TOLERANCE * size:
+        if n == 2:
+            return self._two_modes(values)
+        a = [k - value for k, value in zip(self.k_list, values[order - 1:])]
+        if not all(0.0 < coefficient < math.inf for coefficient in a):
+            return self._invalid
+        exponent = max(-((-math.frexp(coefficient)[1]) // power)
+                       for power, coefficient in zip(self.power_list, a))
+        if not -_MAX_EXPONENT < exponent < _MAX_EXPONENT:
+            return self._invalid
+        companion = self._companion
+        companion[0] = [-math.ldexp(coefficient, -exponent * power)
+                        for power, coefficient in zip(self.power_list, a)]
+        roots = _eigenvalues(companion)
+        scale = math.ldexp(1.0, exponent)
+        upper = []
+        lower = 0
+        for root, size in zip(roots.tolist(), np.abs(roots).tolist()):
+            if not (root.real < 0.0 and size < math.inf):
+                return self._invalid
+            bound = _COMPLEX_PAIR_TOLERANCE * size
+            if root.imag > bound:
+                upper.append((size * scale, root.real * scale))
+            elif root.imag < -bound:
                 lower += 1
         if len(upper) != n or lower != n:
-            return invalid
-        upper.sort(key=lambda pair: pair[0])
+            return self._invalid
+        upper.sort(key=_first_item)               # by frequency; ties keep their order
         omega = [size for size, _ in upper]
-        zeta = [-real / size for size, real in upper]
-        columns = _design_columns([-2.0 * real for _, real in upper],
-                                  [size * size for size in omega], self.shape_list)
-        gains = _householder_least_squares(columns, theta[:order - 1].tolist(), math.sqrt,
-                                           lambda test, yes, no: yes if test else no)
-        if not all(math.isfinite(value) for value in gains):
-            return invalid
-        return np.array(omega + zeta + gains), True
+        try:                                      # 0 / 0 is NaN in the batch form
+            zeta = [-real / size for size, real in upper]
+            columns = _design_columns([-2.0 * real for _, real in upper],
+                                      [size * size for size in omega], self.shape_list)
+            gains = _householder_least_squares(columns, values[:order - 1], math.sqrt,
+                                               _choose)
+        except ZeroDivisionError:
+            return self._invalid
+        if not (-math.inf < sum(gains) < math.inf or all(map(math.isfinite, gains))):
+            return self._invalid
+        return tuple(omega + zeta + gains), True
+
+    def _two_modes(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
+        """:meth:`one` for n = 2, written out: the same operations."""
+        k1, k2, k3, k4 = self.k_list
+        a1, a2, a3, a4 = k1 - values[3], k2 - values[4], k3 - values[5], k4 - values[6]
+        inf = math.inf
+        if not (0.0 < a1 < inf and 0.0 < a2 < inf and 0.0 < a3 < inf and 0.0 < a4 < inf):
+            return self._invalid
+        frexp = math.frexp
+        exponent = frexp(a1)[1]
+        for power, coefficient in ((2, a2), (3, a3), (4, a4)):
+            ceiling = -((-frexp(coefficient)[1]) // power)
+            if ceiling > exponent:
+                exponent = ceiling
+        if not -_MAX_EXPONENT < exponent < _MAX_EXPONENT:
+            return self._invalid
+        ldexp = math.ldexp
+        companion = self._companion
+        companion[0] = (-ldexp(a1, -exponent), -ldexp(a2, -2 * exponent),
+                        -ldexp(a3, -3 * exponent), -ldexp(a4, -4 * exponent))
+        roots = _eigenvalues(companion)
+        scale = ldexp(1.0, exponent)
+        upper = []
+        lower = 0
+        for root, size in zip(roots.tolist(), np.abs(roots).tolist()):
+            if not (root.real < 0.0 and size < math.inf):
+                return self._invalid
+            bound = _COMPLEX_PAIR_TOLERANCE * size
+            if root.imag > bound:
+                upper.append((size * scale, root.real * scale))
+            elif root.imag < -bound:
+                lower += 1
+        if len(upper) != 2 or lower != 2:
+            return self._invalid
+        (omega_1, real_1), (omega_2, real_2) = upper
+        if omega_2 < omega_1:
+            omega_1, real_1, omega_2, real_2 = omega_2, real_2, omega_1, real_1
+        shape_1, shape_2 = self.shape_list
+        try:
+            zeta_1, zeta_2 = -real_1 / omega_1, -real_2 / omega_2
+            gain_1, gain_2 = _householder_two(
+                [shape_1 * 1.0, shape_1 * (-2.0 * real_2), shape_1 * (omega_2 * omega_2)],
+                [shape_2 * 1.0, shape_2 * (-2.0 * real_1), shape_2 * (omega_1 * omega_1)],
+                values[:3], math.sqrt, _choose)
+        except ZeroDivisionError:
+            return self._invalid
+        if not (-math.inf < gain_1 + gain_2 < math.inf
+                or (math.isfinite(gain_1) and math.isfinite(gain_2))):
+            return self._invalid
+        return (omega_1, omega_2, zeta_1, zeta_2, gain_1, gain_2), True
+
+
+def _first_item(pair: tuple[float, float]) -> float:
+    return pair[0]
+
+
+def _choose(test: bool, yes: float, no: float) -> float:
+    """np.where for one float."""
+    return yes if test else no
 
 
 def _design_columns(linear: list, constant: list, shapes: list[float]) -> list[list]:
@@ -387,6 +489,9 @@ def _design_columns(linear: list, constant: list, shapes: list[float]) -> list[l
     Entries are floats or arrays of the same shape; the operations are the same for both.
     """
     n = len(shapes)
+    if n == 2:
+        return [[shapes[0] * 1.0, shapes[0] * linear[1], shapes[0] * constant[1]],
+                [shapes[1] * 1.0, shapes[1] * linear[0], shapes[1] * constant[0]]]
     columns = []
     for i in range(n):
         product: list = [1.0]
@@ -410,33 +515,44 @@ def _householder_least_squares(columns: list[list], right: list, sqrt: Callable,
     sides; entries are floats, or arrays to solve many systems at once, with ``sqrt`` and
     ``choose(test, yes, no)`` to match. The columns are scaled to unit norm first, which
     leaves the solution unchanged and removes the column-size part of the condition number
-    (about 40 of 6e4 for (4.10)). A rank-deficient system gives non-finite entries.
+    (about 40 of 6e4 for (4.10)). A rank-deficient system gives non-finite entries (floats:
+    ZeroDivisionError). Each reflection sets its own column's diagonal to the exact
+    -sign(a_jj) ||a_j|| and leaves the entries below unused, as LAPACK's dlarfg does.
     """
+    if len(columns) == 2 and len(right) == 3:
+        return _householder_two(columns[0], columns[1], right, sqrt, choose)
     norms = []
+    a = []
     for column in columns:
         total = column[0] * column[0]
         for value in column[1:]:
             total = total + value * value
-        norms.append(sqrt(total))
-    a = [[value / norm for value in column] for column, norm in zip(columns, norms)]
+        norm = sqrt(total)
+        norms.append(norm)
+        a.append([value / norm for value in column])
     b = list(right)
-    m, n = len(b), len(a)
+    n = len(a)
     for j in range(n):
-        total = a[j][j] * a[j][j]
-        for i in range(j + 1, m):
-            total = total + a[j][i] * a[j][i]
-        alpha = choose(a[j][j] >= 0.0, -sqrt(total), sqrt(total))
-        v = [a[j][j] - alpha] + [a[j][i] for i in range(j + 1, m)]
-        vv = v[0] * v[0]
-        for value in v[1:]:
+        reflected = a[j]
+        head = reflected[j]
+        tail = reflected[j + 1:]
+        total = head * head
+        for value in tail:
+            total = total + value * value
+        alpha = choose(head >= 0.0, -sqrt(total), sqrt(total))
+        v0 = head - alpha
+        vv = v0 * v0
+        for value in tail:
             vv = vv + value * value
-        for column in a[j:] + [b]:
-            dot = v[0] * column[j]
-            for i in range(j + 1, m):
-                dot = dot + v[i - j] * column[i]
+        reflected[j] = alpha
+        for column in a[j + 1:] + [b]:
+            dot = v0 * column[j]
+            for i, value in enumerate(tail, j + 1):
+                dot = dot + value * column[i]
             projection = 2.0 * dot / vv
-            for i in range(j, m):
-                column[i] = column[i] - projection * v[i - j]
+            column[j] = column[j] - projection * v0
+            for i, value in enumerate(tail, j + 1):
+                column[i] = column[i] - projection * value
     solution: list = [0.0] * n
     for i in range(n - 1, -1, -1):
         value = b[i]
@@ -444,6 +560,31 @@ def _householder_least_squares(columns: list[list], right: list, sqrt: Callable,
             value = value - a[j][i] * solution[j]
         solution[i] = value / a[i][i]
     return [value / norm for value, norm in zip(solution, norms)]
+
+
+def _householder_two(first: list, second: list, right: list, sqrt: Callable,
+                     choose: Callable) -> list:
+    """:func:`_householder_least_squares` for two columns of three entries, written out."""
+    norm_1 = sqrt(first[0] * first[0] + first[1] * first[1] + first[2] * first[2])
+    norm_2 = sqrt(second[0] * second[0] + second[1] * second[1] + second[2] * second[2])
+    a0, a1, a2 = first[0] / norm_1, first[1] / norm_1, first[2] / norm_1
+    c0, c1, c2 = second[0] / norm_2, second[1] / norm_2, second[2] / norm_2
+    b0, b1, b2 = right
+    alpha = sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    alpha = choose(a0 >= 0.0, -alpha, alpha)
+    v0 = a0 - alpha
+    vv = v0 * v0 + a1 * a1 + a2 * a2
+    projection = 2.0 * (v0 * c0 + a1 * c1 + a2 * c2) / vv
+    c0, c1, c2 = c0 - projection * v0, c1 - projection * a1, c2 - projection * a2
+    projection = 2.0 * (v0 * b0 + a1 * b1 + a2 * b2) / vv
+    b0, b1, b2 = b0 - projection * v0, b1 - projection * a1, b2 - projection * a2
+    beta = sqrt(c1 * c1 + c2 * c2)
+    beta = choose(c1 >= 0.0, -beta, beta)
+    w0 = c1 - beta
+    projection = 2.0 * (w0 * b1 + c2 * b2) / (w0 * w0 + c2 * c2)
+    second_gain = (b1 - projection * w0) / beta
+    first_gain = (b0 - c0 * second_gain) / alpha
+    return [first_gain / norm_1, second_gain / norm_2]
 
 
 def extract_modal_parameters(theta: ArrayLike, n_modes: int, filter_pole_rad_s: float = 100.0,
@@ -486,17 +627,6 @@ def extract_modal_parameters(theta: ArrayLike, n_modes: int, filter_pole_rad_s: 
         natural_frequency=modal[:, :n].reshape(lead + (n,)),
         damping_ratio=modal[:, n:2 * n].reshape(lead + (n,)),
         input_gain=modal[:, 2 * n:].reshape(lead + (n,)), valid=valid.reshape(lead))
-
-
-def _eigenvalues(matrices: FloatArray) -> NDArray[np.complex128]:
-    """Batched eigvals; a matrix LAPACK rejects gives NaN instead of failing the batch."""
-    try:
-        return np.linalg.eigvals(matrices).astype(complex)
-    except np.linalg.LinAlgError:
-        if matrices.shape[0] == 1:
-            return np.full(matrices.shape[:2], np.nan + 0j)
-        half = matrices.shape[0] // 2
-        return np.concatenate([_eigenvalues(matrices[:half]), _eigenvalues(matrices[half:])])
 
 
 # ----------------------------------------------------------------------------------------
@@ -553,118 +683,106 @@ def _symmetric_lookup(size: int) -> tuple[NDArray[np.intp], NDArray[np.intp], ND
     return rows, cols, lookup
 
 
-def _solve(matrices: FloatArray, right: FloatArray) -> FloatArray:
-    """Batched solve; exactly singular members give NaN (the batch is split to find them)."""
-    try:
-        return np.linalg.solve(matrices, right)
-    except np.linalg.LinAlgError:
-        if matrices.shape[0] == 1:
-            return np.full(right.shape, np.nan)
-        half = matrices.shape[0] // 2
-        return np.concatenate([_solve(matrices[:half], right[:half]),
-                               _solve(matrices[half:], right[half:])])
+# LAPACK on 7 x 7 matrices, where the wrappers cost more than the arithmetic. The companion
+# eigenvalues come from numpy.linalg's gufunc, called directly (np.linalg adds about 5 us
+# of checks per call); under the caller's np.errstate(all='ignore') a matrix LAPACK rejects
+# gives NaN. Each member of a stack gets the bits it would get alone, so the step (one
+# matrix) and batch (a stack) agree exactly. Without the private module (a future numpy)
+# the public function is used, member by member. The symmetric routines are scipy's LAPACK
+# wrappers (public), called per matrix by step and batch alike.
+try:
+    from numpy.linalg import _umath_linalg
+except ImportError:  # pragma: no cover
+    _umath_linalg = None
+
+# np.errstate(all='ignore') costs 1-3 us per step; the context variable it sets is set
+# directly with a prepared value when numpy has it (numpy >= 2).
+try:
+    from numpy._core._ufunc_config import _extobj_contextvar, _make_extobj
+    _QUIET_FLOATS = _make_extobj(all='ignore')
+except (ImportError, AttributeError, TypeError):  # pragma: no cover
+    _extobj_contextvar = None
+
+_dsygv = scipy.linalg.lapack.dsygv
+_dposv = scipy.linalg.lapack.dposv
+_dgesv = scipy.linalg.lapack.dgesv
 
 
-def _scaled_solve(matrices: FloatArray, right: FloatArray) -> FloatArray:
-    """X = A^-1 B for graded A (K, p, p), B (K, p, r), after Jacobi scaling of A.
-
-    A = D^-1 S D^-1 with D = diag(A)^-1/2, so X = D S^-1 D B. Members with a non-positive or
-    non-finite diagonal give NaN.
-    """
-    diagonal = np.diagonal(matrices, axis1=1, axis2=2)
-    scale = np.where(diagonal > 0.0, 1.0 / np.sqrt(diagonal), np.nan)
-    scaled = matrices * scale[:, :, None] * scale[:, None, :]
-    usable = np.isfinite(scaled).all(axis=(1, 2))
-    if usable.all():
-        return _solve(scaled, right * scale[:, :, None]) * scale[:, :, None]
-    out = np.full(right.shape, np.nan)
-    if usable.any():
-        out[usable] = (_solve(scaled[usable], right[usable] * scale[usable, :, None])
-                       * scale[usable, :, None])
+def _member_by_member(function: Callable, matrices: FloatArray, dtype: type) -> NDArray:
+    """``function`` on each matrix of a stack (..., p, p) -> (..., p); rejected: NaN."""
+    lead = matrices.shape[:-2]
+    out = np.full(matrices.shape[:-1], np.nan, dtype=dtype)
+    for index in np.ndindex(lead):
+        try:
+            out[index] = function(matrices[index])
+        except np.linalg.LinAlgError:
+            pass
     return out
 
 
-def _lambda_min(matrices: FloatArray, singular: NDArray[np.bool_]) -> FloatArray:
-    """lambda_min of symmetric positive semi-definite, strongly graded matrices (K, p, p).
+def _eigenvalues(matrices: FloatArray) -> NDArray[np.complex128]:
+    """Eigenvalues (..., p) of general (..., p, p), always complex."""
+    if _umath_linalg is not None:
+        return _umath_linalg.eigvals(matrices)
+    return _member_by_member(np.linalg.eigvals, matrices, complex)
 
-    1 / lambda_max(P^-1) with P^-1 = D^-1 S^-1 D^-1, S = D^-1 P D^-1 of unit diagonal: its
-    accuracy follows the condition of S (1.8e5 for Table 4.1), not that of P (1e14), where
-    eigvalsh(P) guarantees only eps ||P|| (3 % of lambda_min(P) there). Returns 0 where P is
-    singular to working
-    precision or marked ``singular`` (known to be rank deficient, such as P_k for k < p after
-    a reset), NaN where P is not finite.
+
+# Graded symmetric positive definite matrices (P, E, H^-1 + Gamma dt P, Gamma2^-1) are
+# factored as they are. Cholesky has no pivoting, and every operation of the factorisation
+# and of the triangular solves commutes with a diagonal scaling by powers of two, so a solve
+# gives the bits of the Jacobi-scaled system D^-1 A D^-1 with D = diag(A)^1/2 rounded to
+# powers of two, and the accuracy follows the condition of the scaled matrix.
+
+def _level(matrix: FloatArray) -> float:
+    """lambda_min of one symmetric positive semi-definite, strongly graded matrix (p, p).
+
+    1 / lambda_max(P^-1), from the pencil (I, P): LAPACK's dsygv factors P = L L^T and
+    takes the eigenvalues of L^-1 L^-T, which are those of P^-1. The accuracy follows the
+    condition of the Jacobi-scaled P (1.8e5 for Table 4.1), not that of P (1e14), where
+    eigvalsh(P) guarantees only eps ||P|| (3 % of lambda_min(P) there). 0 where P is not
+    positive definite to working precision.
     """
-    out = np.zeros(matrices.shape[0])
-    finite = np.isfinite(matrices).all(axis=(1, 2))
-    out[~finite] = np.nan
-    diagonal = np.diagonal(matrices, axis1=1, axis2=2)
-    usable = finite & (diagonal > 0.0).all(axis=1) & ~singular
-    if not usable.any():
-        return out
-    scale = 1.0 / np.sqrt(diagonal[usable])
-    outer_scale = scale[:, :, None] * scale[:, None, :]
-    inverse = _inverse(matrices[usable] * outer_scale) * outer_scale
-    inverse = 0.5 * (inverse + np.swapaxes(inverse, 1, 2))
-    good = np.isfinite(inverse).all(axis=(1, 2))
-    largest = np.full(inverse.shape[0], np.inf)
-    if good.any():
-        largest[good] = _symmetric_eigenvalues(inverse[good])[:, -1]
-    value = np.where(largest > 0.0, 1.0 / largest, 0.0)
-    out[usable] = np.where(np.isfinite(value), value, 0.0)
-    return out
-
-
-def _lambda_min_one(matrix: FloatArray, singular: bool) -> float:
-    """:func:`_lambda_min` of one matrix (p, p), with the same operations and LAPACK calls."""
-    diagonal = np.diagonal(matrix)
-    if not np.isfinite(matrix).all():
-        return math.nan
-    if singular or not (diagonal > 0.0).all():
+    eigenvalues, _, info = _dsygv(_IDENTITIES[matrix.shape[0]], matrix, 1, 'N', 'L')
+    if info:
         return 0.0
-    scale = 1.0 / np.sqrt(diagonal)
-    outer_scale = scale[:, None] * scale[None, :]
-    try:
-        inverse = np.linalg.inv((matrix * outer_scale)[None])[0] * outer_scale
-    except np.linalg.LinAlgError:
-        return 0.0
-    inverse = 0.5 * (inverse + inverse.T)
-    if not np.isfinite(inverse).all():
-        return 0.0
-    try:
-        largest = float(np.linalg.eigvalsh(inverse[None])[0, -1])
-    except np.linalg.LinAlgError:
-        return 0.0
+    largest = eigenvalues.item(-1)
     value = 1.0 / largest if largest > 0.0 else 0.0
     return value if math.isfinite(value) else 0.0
 
 
-def _inverse(matrices: FloatArray) -> FloatArray:
-    """Batched inverse; exactly singular members give NaN (the batch is split to find them)."""
-    try:
-        return np.linalg.inv(matrices)
-    except np.linalg.LinAlgError:
-        if matrices.shape[0] == 1:
-            return np.full(matrices.shape, np.nan)
-        half = matrices.shape[0] // 2
-        return np.concatenate([_inverse(matrices[:half]), _inverse(matrices[half:])])
+_IDENTITIES = {size: np.eye(size) for size in (3, 7, 11)}
 
 
-def _symmetric_eigenvalues(matrices: FloatArray) -> FloatArray:
-    """Batched eigvalsh; a member LAPACK rejects gives NaN instead of failing the batch."""
-    try:
-        return np.linalg.eigvalsh(matrices)
-    except np.linalg.LinAlgError:
-        if matrices.shape[0] == 1:
-            return np.full(matrices.shape[:2], np.nan)
-        half = matrices.shape[0] // 2
-        return np.concatenate([_symmetric_eigenvalues(matrices[:half]),
-                               _symmetric_eigenvalues(matrices[half:])])
+def _spd_solve(matrix: FloatArray, right: FloatArray) -> FloatArray | None:
+    """A^-1 b (p,) for symmetric positive definite A (lower triangle used), or None."""
+    _, solution, info = _dposv(matrix, right, 1)            # lower triangle
+    return None if info else solution
 
 
-def _phi1_step(x: FloatArray, dt: float) -> FloatArray:
-    """dt (1 - e^-x) / x, dt at x = 0 (the exact gradient step factor)."""
-    safe = np.where(x > 1e-8, x, 1.0)
-    return np.where(x > 1e-8, -np.expm1(-safe) / safe, 1.0 - 0.5 * x) * dt
+def _scaled_solve(matrix: FloatArray, right: FloatArray) -> FloatArray | None:
+    """A^-1 b (p,) for a general graded A, by LU with partial pivoting after Jacobi scaling:
+    A = D^-1 S D^-1, D = diag(A)^-1/2, x = D S^-1 D b. None if A is singular or its diagonal
+    is not positive."""
+    diagonal = np.diagonal(matrix)
+    if not (diagonal > 0.0).all():
+        return None
+    scale = 1.0 / np.sqrt(diagonal)
+    _, _, solution, info = _dgesv(matrix * (scale[:, None] * scale[None, :]), scale * right)
+    return None if info else scale * solution
+
+
+def _lambda_min(matrices: FloatArray, singular: NDArray[np.bool_]) -> FloatArray:
+    """:func:`_level` of each matrix (K, p, p); 0 where marked ``singular`` (known to be rank
+    deficient, such as P_k for k < p after a reset)."""
+    out = np.zeros(matrices.shape[0])
+    for row in np.flatnonzero(~singular).tolist():
+        out[row] = _level(matrices[row])
+    return out
+
+
+def _gradient_factor(x: float) -> float:
+    """(1 - e^-x) / x, 1 at x = 0: the exact gradient step is dt times this, x = rho dt."""
+    return -math.expm1(-x) / x if x > 1e-8 else 1.0 - 0.5 * x
 
 
 # ----------------------------------------------------------------------------------------
@@ -759,8 +877,6 @@ class IORegressor:
             [np.zeros((order, self.output_hold_order + 1))]
             + [_hold_weights(responses, o, self.output_hold_order)
                for o in range(1, self.output_hold_order + 1)])
-        self._hold_lists = self._hold_table.tolist()
-        self._input_list = self._input_weights.tolist()
         # Psi_i = lambda^(i-2n) sum_m C(i, m) (-1)^(i-m) z_(2n-m), in (4.8) order.
         pole = self.filter_pole_rad_s
         terms: list[tuple[int, list[tuple[int, float]]]] = []
@@ -770,13 +886,16 @@ class IORegressor:
                     (order - 1 - m, math.comb(i, m) * (-1.0) ** (i - m) * pole ** (i - order))
                     for m in range(i, -1, -1)]))
         self._psi_terms = terms
+        self._propagators = [self._straight_line(weights)
+                             for weights in self._hold_table.tolist()]
         self.rejected_updates = 0
         self.reset()
 
     def reset(self) -> None:
         """Zero filters and history; the next sample is k = 0."""
-        self._chain = np.zeros((2, 2 * self.n_modes))
-        self._history = np.zeros(self.output_hold_order)     # y_(k-m), ..., y_(k-1)
+        order = 2 * self.n_modes
+        self._state = [[0.0] * order, [0.0] * order]        # u chain, y chain
+        self._lags = [0.0] * self.output_hold_order          # y_(k-1), ..., y_(k-m)
         self._psi = np.zeros(self.parameter_count)
         self.sample_index = 0
 
@@ -800,7 +919,8 @@ class IORegressor:
         """Chain states (N, 2, 2n) and Psi (N, p) for finite samples with index >= 1."""
         count = y.size
         hold = self.output_hold_order
-        padded = np.concatenate([self._history, y])          # y_k at padded[hold + k]
+        state = np.array(self._state)
+        padded = np.concatenate([self._lags[::-1], y])      # y_k at padded[hold + k]
         orders = np.minimum(self.sample_index + np.arange(count), hold)
         weights = self._hold_table[orders]                    # (N, 2n, hold + 1)
         drive_y = weights[:, :, 0] * padded[hold:, None]
@@ -813,57 +933,101 @@ class IORegressor:
             if j:
                 inner = None
                 for m, coupling in enumerate(self._coupling[j]):
-                    previous = np.concatenate([self._chain[None, :, m], chain[:-1, :, m]])
+                    previous = np.concatenate([state[None, :, m], chain[:-1, :, m]])
                     term = coupling * previous
                     inner = term if inner is None else inner + term
                 drive = inner + drive
-            chain[:, :, j] = _recursion(self._decay, drive, self._chain[:, j])
+            chain[:, :, j] = _recursion(self._decay, drive, state[:, j])
         return chain, self._regressors(chain)
 
-    def _propagate_one(self, y: float, u: float) -> tuple[FloatArray, FloatArray]:
-        """:meth:`_propagate` for one sample in Python floats, with the same operations."""
+    def _straight_line(self, weights: list[list[float]]) -> Callable:
+        """:meth:`_propagate` for one sample, as straight-line Python for one hold order.
+
+        The generated function performs exactly the floating-point operations of
+        :meth:`_propagate` in the same order, with the coefficients as literals (``repr``
+        of a float reads back to the same float): three times faster than a loop over the
+        coefficient tables. ``f(y, u, lags, u_chain, y_chain)`` returns
+        ``([u_chain, y_chain], Psi)``, all lists of floats.
+        """
+        order = 2 * self.n_modes
         hold = self.output_hold_order
-        weights = self._hold_lists[min(self.sample_index, hold)]
-        lagged = [y] + self._history[::-1].tolist()          # y_k, y_(k-1), ...
-        old = self._chain.tolist()
-        new = [[0.0] * (2 * self.n_modes), [0.0] * (2 * self.n_modes)]
-        for j in range(2 * self.n_modes):
-            row = weights[j]
-            drive_y = row[0] * lagged[0]
+
+        def number(value: float) -> str:
+            return f'({float(value)!r})'
+
+        decay = number(self._decay)
+        lines = ['def propagate(y, u, lags, a, b):',
+                 f'    {", ".join(f"l{i}" for i in range(1, hold + 1))}, = lags',
+                 f'    {", ".join(f"a{j}" for j in range(order))}, = a',
+                 f'    {", ".join(f"b{j}" for j in range(order))}, = b']
+        for j in range(order):
+            drive_y = f'{number(weights[j][0])} * y'
             for lag in range(1, hold + 1):
-                drive_y = drive_y + row[lag] * lagged[lag]
-            drives = (self._input_list[j] * u, drive_y)
-            for which in (0, 1):
-                drive = drives[which]
-                if j:
-                    inner = 0.0
-                    for m, coupling in enumerate(self._coupling[j]):
-                        term = coupling * old[which][m]
-                        inner = term if m == 0 else inner + term
-                    drive = inner + drive
-                new[which][j] = self._decay * old[which][j] + drive
-        psi = [0.0] * self.parameter_count
-        for column, (which, terms) in enumerate(self._psi_terms):
-            index, coefficient = terms[0]
-            value = coefficient * new[which][index]
-            for index, coefficient in terms[1:]:
-                value = value + coefficient * new[which][index]
-            psi[column] = value
-        return np.array(new), np.array(psi)
+                drive_y = f'({drive_y}) + {number(weights[j][lag])} * l{lag}'
+            drive_u = f'{number(self._input_weights[j])} * u'
+            if j:
+                inner_u = inner_y = ''
+                for m, coupling in enumerate(self._coupling[j]):
+                    inner_u = (f'({inner_u}) + ' if m else '') + f'{number(coupling)} * a{m}'
+                    inner_y = (f'({inner_y}) + ' if m else '') + f'{number(coupling)} * b{m}'
+                drive_u = f'({inner_u}) + ({drive_u})'
+                drive_y = f'({inner_y}) + ({drive_y})'
+            lines.append(f'    u{j} = {decay} * a{j} + ({drive_u})')
+            lines.append(f'    v{j} = {decay} * b{j} + ({drive_y})')
+        psi = []
+        for which, terms in self._psi_terms:
+            chain = 'uv'[which]
+            value = ''
+            for m, (index, coefficient) in enumerate(terms):
+                value = (f'({value}) + ' if m else '') + f'{number(coefficient)} * {chain}{index}'
+            psi.append(value)
+        lines.append(f'    return [[{", ".join(f"u{j}" for j in range(order))}], '
+                     f'[{", ".join(f"v{j}" for j in range(order))}]], [{", ".join(psi)}]')
+        namespace: dict[str, Any] = {}
+        exec('\n'.join(lines), namespace)     # generated from float literals only
+        return namespace['propagate']
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state['_propagators']                # generated code: rebuilt when unpickled
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._propagators = [self._straight_line(weights)
+                             for weights in self._hold_table.tolist()]
+
+    def _propagate_one(self, y: float, u: float) -> tuple[list[list[float]], list[float]]:
+        """:meth:`_propagate` for one sample in Python floats, with the same operations.
+
+        Returns the chain state [u chain, y chain] and Psi as lists.
+        """
+        propagate = self._propagators[min(self.sample_index, self.output_hold_order)]
+        return propagate(y, u, self._lags, *self._state)
 
     def _commit(self, y: FloatArray, chain: FloatArray, psi: FloatArray) -> None:
         """Accept the samples y of a propagation, with their last chain state and Psi."""
         if y.size == 0:
             return
         hold = self.output_hold_order
-        self._history = np.concatenate([self._history, y])[-hold:]
-        self._chain = chain[-1].copy()
+        self._lags = np.concatenate([self._lags[::-1], y])[-hold:][::-1].tolist()
+        self._state = chain[-1].tolist()
         self._psi = psi[-1].copy()
         self.sample_index += y.size
 
+    def _commit_one(self, y: float, state: list[list[float]], psi: FloatArray) -> None:
+        """Accept one sample of :meth:`_propagate_one`; ``psi`` is kept, not copied."""
+        lags = self._lags
+        lags.insert(0, y)
+        lags.pop()
+        self._state = state
+        self._psi = psi
+        self.sample_index += 1
+
     def _first(self, y: float) -> None:
         """Sample k = 0: nothing is advanced, y_0 enters the history."""
-        self._history = np.concatenate([self._history, [y]])[-self.output_hold_order:]
+        self._lags.insert(0, y)
+        self._lags.pop()
         self.sample_index = 1
 
     def step(self, y: float, u: float) -> FloatArray:
@@ -875,13 +1039,14 @@ class IORegressor:
         if self.sample_index == 0:
             self._first(y)
             return self._psi.copy()
-        with np.errstate(all='ignore'):
-            chain, psi = self._propagate_one(y, u)
-        if not (np.isfinite(psi).all() and np.isfinite(chain).all()):
+        state, values = self._propagate_one(y, u)
+        if not (_all_finite_floats(values) and _all_finite_floats(state[0])
+                and _all_finite_floats(state[1])):
             self.rejected_updates += 1
             return self._psi.copy()
-        self._commit(np.array([y]), chain[None], psi[None])
-        return psi
+        psi = np.array(values)
+        self._commit_one(y, state, psi)
+        return psi.copy()
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
         """Psi (N, 4n - 1) for samples y (N,) [m] and u (N,) [V]; equal to repeated step."""
@@ -912,6 +1077,17 @@ class IORegressor:
                 out[start] = self._psi
                 start += 1
         return out
+
+
+_add_reduce = np.add.reduce
+
+
+def _all_finite_floats(values: list[float]) -> bool:
+    """Whether every float is finite: one sum, and the exact test only if it is not."""
+    total = sum(values)
+    if -math.inf < total < math.inf:
+        return True
+    return all(math.isfinite(value) for value in values)
 
 
 def _pair(y: ArrayLike, u: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -1068,6 +1244,12 @@ class EstimatorSettings:
         rate [1/s], > 0, of a separate monitor matrix E' = -l_m E + Psi Psi^T.
     tip_mode_shape_values : tuple of float or None
         W_i(L) of C_bar (4.3) for the b_bar extraction; None: 2 (-1)^i.
+    modal_every_n_samples : int
+        N >= 1: the extraction (4.9)-(4.11) runs at the samples k = N, 2N, ... counted from
+        the last reset, and in between omega, zeta, b_bar and ``modal_valid`` repeat those
+        of the last extraction. 1 (the default) extracts at every sample. The extraction
+        is about a third of the cost of a step; Theta_hat, the excitation level and the
+        freezing are not affected.
     """
 
     forgetting_rate_per_s: float = 0.01
@@ -1076,6 +1258,7 @@ class EstimatorSettings:
     freeze_threshold: float = 0.0
     monitor_forgetting_rate_per_s: float | None = None
     tip_mode_shape_values: tuple[float, ...] | None = None
+    modal_every_n_samples: int = 1
 
     def __post_init__(self) -> None:
         rate = self.forgetting_rate_per_s
@@ -1102,6 +1285,9 @@ class EstimatorSettings:
                                                                    for v in shapes)):
             raise ValueError(
                 f'tip_mode_shape_values must be finite and non-zero, got {shapes!r}')
+        every = self.modal_every_n_samples
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise ValueError(f'modal_every_n_samples must be an integer >= 1, got {every!r}')
 
 
 # ----------------------------------------------------------------------------------------
@@ -1124,7 +1310,7 @@ class MultiModeEstimator:
     gains : AdaptiveGains, GradientGains or LeastSquaresGains, optional
         Of the type that matches ``method``; None: :func:`thesis_gains`.
     settings : EstimatorSettings
-        l, Theta_hat(0), output hold, freezing policy, W_i(L).
+        l, Theta_hat(0), output hold, freezing policy, W_i(L), extraction schedule.
 
     Attributes
     ----------
@@ -1145,8 +1331,9 @@ class MultiModeEstimator:
         The monitored lambda_min after the last accepted sample.
     rejected_updates : int
         Samples refused (non-finite y or u, or filters that would overflow: nothing changes,
-        the sample is dropped) plus parameter updates refused (non-finite Theta_hat: the
-        previous Theta_hat is kept). Not cleared by :meth:`reset`.
+        the sample is dropped) plus parameter updates refused (a non-finite Theta_hat, or a
+        law's system LAPACK cannot solve: the previous Theta_hat is kept). Not cleared by
+        :meth:`reset`.
     """
 
     def __init__(self, n_modes: int, sample_period_s: float, filter_pole_rad_s: float = 100.0,
@@ -1208,7 +1395,33 @@ class MultiModeEstimator:
         self._monitor_decay = None if monitor is None else math.exp(-monitor * dt)
         self._half_dt = 0.5 * dt
         self._rows, self._cols, self._lookup = _symmetric_lookup(p)
-        self._tri = self._rows.size
+        # The memories, stacked as (p + 1) x p arrays, a matrix over a vector, so that one
+        # expression advances them all: [P; Q^T], then [E; -] with a monitor, then
+        # [H^-1; -] (adaptive) or [Gamma2^-1; (Gamma2^-1 Theta_hat)^T] (ls); '-' is unused.
+        decays = [self._forget]
+        if self._monitor_decay is not None:
+            decays.append(self._monitor_decay)
+        self._level_count = len(decays)
+        self._memory: int | None = None
+        # Gamma scalar: the law is solved as (H^-1 + Gamma dt P) Theta_k = H^-1 Theta_(k-1)
+        # + Gamma dt Q, symmetric positive definite (Cholesky). Otherwise (H^-1 Gamma^-1 +
+        # dt P) is not symmetric (LU after Jacobi scaling).
+        self._adaptation: float | FloatArray = 0.0
+        self._symmetric_law = True
+        if method != 'gradient':
+            self._memory = len(decays)
+            decays.append(self._gain_decay if method == 'adaptive' else 1.0)
+        if method == 'adaptive':
+            inverse_gamma = self._inverse_adaptation
+            self._symmetric_law = bool(np.all(inverse_gamma == inverse_gamma[0]))
+            self._adaptation = gamma[0] * dt if self._symmetric_law else inverse_gamma
+        self._decays = np.array(decays)[:, None, None]
+        self._unused_rows = list(range(1, self._level_count)) + (
+            [self._memory] if method == 'adaptive' else [])
+        self._law = {'adaptive': self._adaptive_law, 'gradient': self._gradient_law,
+                     'ls': self._ls_law}[method]
+        self._modal_every = int(settings.modal_every_n_samples)
+        self._freeze_threshold = float(settings.freeze_threshold)
         self.channel_names: tuple[str, ...] = (
             parameter_names(n)
             + tuple(f'omega{i}_rad_per_s' for i in range(1, n + 1))
@@ -1216,8 +1429,8 @@ class MultiModeEstimator:
             + tuple(f'b_bar{i}_m_per_s2_V' for i in range(1, n + 1))
             + ('lambda_min_P', 'excitation_level', 'modal_valid', 'adaptation_frozen'))
         self.rejected_updates = 0
-        self._theta = self._initial_parameters.copy()
-        self._modal = np.zeros(3 * n)
+        self._set_parameters(self._initial_parameters.copy())
+        self._modal: tuple[float, ...] = (0.0,) * (3 * n)
         self.modal_valid = False
         self.reset()
 
@@ -1241,28 +1454,32 @@ class MultiModeEstimator:
         p = self.parameter_count
         self.regressor.reset()
         if not keep_parameters:
-            self._theta = self._initial_parameters.copy()
-            self._modal = np.zeros(3 * self.n_modes)
+            self._set_parameters(self._initial_parameters.copy())
+            self._modal = (0.0,) * (3 * self.n_modes)
             self.modal_valid = False
-        self._outer = np.zeros(self._tri)          # Psi Psi^T at the last sample (triangle)
-        self._cross = np.zeros(p)                  # Psi y at the last sample
-        self._p = np.zeros(self._tri)
-        self._q = np.zeros(p)
-        self._monitor = np.zeros(self._tri)
-        self._inverse = np.zeros(self._tri)        # H^-1 (adaptive) or Gamma2^-1 (ls)
-        self._inverse[self._rows == self._cols] = self._initial_inverse
-        self._ls_vector = self._initial_inverse * self._theta    # Gamma2^-1 Theta_hat (ls)
+        self._outer = np.zeros((p + 1, p))      # [Psi Psi^T; y Psi^T] at the last sample
+        self._stack = np.zeros((self._decays.shape[0], p + 1, p))
+        if self._memory is not None:
+            memory = self._stack[self._memory]
+            memory[np.arange(p), np.arange(p)] = self._initial_inverse
+            if self.method == 'ls':
+                memory[p] = self._initial_inverse * self._theta   # Gamma2^-1 Theta_hat
         self.lambda_min_p = 0.0
         self.excitation_level = 0.0
         self.frozen = bool(0.0 < self.settings.freeze_threshold)
         with np.errstate(all='ignore'):
             modal, valid = self._extractor(self._theta[None, :])
         if valid[0]:
-            self._modal = modal[0]
+            self._modal = tuple(modal[0].tolist())
             self.modal_valid = True
-        self._output = self._assemble(
-            self._theta[None, :], self._modal[None, :], np.zeros(1), np.zeros(1),
-            np.array([self.modal_valid]), np.array([self.frozen]))[0]
+        # (Theta_hat, modal values, valid) of the last extraction in step(); a held
+        # Theta_hat (frozen, refused update) is not extracted again.
+        self._extracted: tuple[FloatArray, tuple[float, ...], bool] | None = None
+
+    def _set_parameters(self, theta: FloatArray) -> None:
+        """Theta_hat, kept as an array and as floats."""
+        self._theta = theta
+        self._theta_list = theta.tolist()
 
     @property
     def sample_index(self) -> int:
@@ -1277,19 +1494,26 @@ class MultiModeEstimator:
     @property
     def auxiliary_matrices(self) -> tuple[FloatArray, FloatArray]:
         """(P, Q) of (4.12) after the last accepted sample."""
-        return self._p[self._lookup], self._q.copy()
+        p = self.parameter_count
+        return self._stack[0, :p].copy(), self._stack[0, p].copy()
 
     @property
     def inverse_gain(self) -> FloatArray | None:
         """H^-1 of (4.18) (adaptive), Gamma2^-1 of (4.27) (ls), None (gradient)."""
-        if self.method == 'gradient':
+        if self._memory is None:
             return None
-        return self._inverse[self._lookup]
+        return self._stack[self._memory, :self.parameter_count].copy()
 
     @property
     def output(self) -> FloatArray:
         """The last published vector (see :attr:`channel_names`)."""
-        return self._output.copy()
+        return self._published()
+
+    def _published(self) -> FloatArray:
+        """The published vector of the current state (a new array)."""
+        return np.concatenate((self._theta, self._modal, (
+            self.lambda_min_p, self.excitation_level, float(self.modal_valid),
+            float(self.frozen))))
 
     # -- shared pieces -------------------------------------------------------------------
 
@@ -1309,102 +1533,142 @@ class MultiModeEstimator:
             return lambda_p, lambda_p
         return lambda_p, _lambda_min(monitor[:, self._lookup], singular)
 
-    def _adaptive_solution(self, inverse: FloatArray, p_tri: FloatArray,
-                           q_vec: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(T, d) (K, p, p), (K, p): backward Euler of (4.20), Theta_k = T Theta_(k-1) + d.
+    def _adaptive_system(self, inverse: FloatArray, p_full: FloatArray, q_vec: FloatArray
+                         ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Backward Euler of (4.20) with H, P, Q at t_k: (system, left, step_q) such that
+        system Theta_k = left Theta_(k-1) + step_q.
 
-        (H^-1 Gamma^-1 + dt P) Theta_k = H^-1 Gamma^-1 Theta_(k-1) + dt Q with H, P, Q at t_k.
+        For a scalar Gamma that is (H^-1 + Gamma dt P, H^-1, Gamma dt Q), otherwise
+        (H^-1 Gamma^-1 + dt P, H^-1 Gamma^-1, dt Q). Any leading dimensions.
         """
-        p = self.parameter_count
+        if self._symmetric_law:
+            step = self._adaptation
+            return inverse + step * p_full, inverse, step * q_vec
         dt = self.sample_period_s
-        weighted = inverse[:, self._lookup] * self._inverse_adaptation[None, None, :]
-        system = weighted + dt * p_tri[:, self._lookup]
-        right = np.concatenate([weighted, (dt * q_vec)[:, :, None]], axis=2)
-        solution = _scaled_solve(system, right)
-        return (np.ascontiguousarray(solution[:, :, :p]),
-                np.ascontiguousarray(solution[:, :, p]))
+        weighted = inverse * self._adaptation
+        return weighted + dt * p_full, weighted, dt * q_vec
 
-    def _ls_solution(self, inverse: FloatArray, ls_vector: FloatArray) -> FloatArray:
-        """Theta_hat (K, p) = (Gamma2^-1)^-1 (Gamma2^-1 Theta_hat), the exact (4.27)."""
-        return _scaled_solve(inverse[:, self._lookup], ls_vector[:, :, None])[:, :, 0]
+    def _adaptive_update(self, system: FloatArray, left: FloatArray, step_q: FloatArray,
+                         theta: FloatArray) -> FloatArray | None:
+        """Theta_k of one sample from :meth:`_adaptive_system`; None if it cannot be solved."""
+        right = left.dot(theta) + step_q
+        if self._symmetric_law:
+            return _spd_solve(system, right)
+        return _scaled_solve(system, right)
 
     def _first(self, y: float) -> FloatArray:
         """Sample k = 0: nothing advances."""
         self.regressor._first(y)
-        return self._output.copy()
+        return self._published()
 
     # -- one sample ----------------------------------------------------------------------
+
+    def _adaptive_law(self, stack: FloatArray, theta: FloatArray, psi: FloatArray,
+                      values: list[float], y: float) -> FloatArray | None:
+        """Theta_k of (4.20) from the advanced memories (see :meth:`_adaptive_system`)."""
+        p = self.parameter_count
+        memory = stack[self._memory, :p]                            # H^-1
+        if self._symmetric_law:
+            step_pq = self._adaptation * stack[0]                   # Gamma dt [P; Q^T]
+            return _spd_solve(memory + step_pq[:p], memory.dot(theta) + step_pq[p])
+        weighted = memory * self._adaptation                        # H^-1 Gamma^-1
+        step_pq = self.sample_period_s * stack[0]                   # dt [P; Q^T]
+        return self._adaptive_update(weighted + step_pq[:p], weighted, step_pq[p], theta)
+
+    def _gradient_law(self, stack: FloatArray, theta: FloatArray, psi: FloatArray,
+                      values: list[float], y: float) -> FloatArray | None:
+        """(4.26) over one step with Psi and y held, exactly (``values`` starts with Psi).
+
+        Theta_k = Theta_(k-1) + Gamma1 Psi (1 - e^(-rho dt)) / rho e_k, rho = Psi^T Gamma1
+        Psi, e_k = y_k - Psi^T Theta_(k-1), in floats.
+        """
+        stiffness = 0.0
+        for gain, value in zip(self._gradient_list, values):
+            stiffness = stiffness + gain * value * value
+        dt = self.sample_period_s
+        factor = _gradient_factor(stiffness * dt) * dt
+        direction = self._gradient_gain * psi * factor
+        return theta + direction * (y - psi.dot(theta))
+
+    def _ls_law(self, stack: FloatArray, theta: FloatArray, psi: FloatArray,
+                values: list[float], y: float) -> FloatArray | None:
+        """The exact (4.27): Theta_k = (Gamma2^-1)^-1 (Gamma2^-1 Theta_hat)."""
+        memory = stack[self._memory]
+        return _spd_solve(memory[:self.parameter_count], memory[self.parameter_count])
 
     def _advance_one(self, y: float, u: float) -> FloatArray | None:
         """One finite sample of index >= 1, with the operations of :meth:`_advance`.
 
         Returns the published vector, or None if the sample is refused (nothing changed).
         """
-        chain, psi = self.regressor._propagate_one(y, u)
-        half, forget = self._half_dt, self._forget
-        outer = psi[self._rows] * psi[self._cols]
-        cross = psi * y
-        p_tri = forget * self._p + half * (forget * self._outer + outer)
-        q_vec = forget * self._q + half * (forget * self._cross + cross)
-        checks = [psi, chain, p_tri, q_vec]
-        monitor = None
-        if self._monitor_decay is not None:
-            decay = self._monitor_decay
-            monitor = decay * self._monitor + half * (decay * self._outer + outer)
-            checks.append(monitor)
+        regressor = self.regressor
+        index = regressor.sample_index
+        chain, values = regressor._propagate_one(y, u)
+        p = self.parameter_count
+        values.append(y)
+        augmented = np.array(values)                  # [Psi, y]
+        psi = augmented[:p]
+        outer = augmented[:, None] * psi              # [Psi Psi^T; y Psi^T]
+        decays = self._decays
+        increment = decays * self._outer              # decay (outer_prev) + outer, times dt/2
+        increment += outer
+        increment *= self._half_dt
+        stack = decays * self._stack
+        stack += increment
+        levels, memory = self._level_count, self._memory
+        # One sum tests everything (P is finite only if Psi is, and Psi only if all of the
+        # chain is, but for the first u section); only if it is not finite are the parts
+        # that must be finite (not the unused rows, nor a memory that freezing will hold)
+        # examined.
+        careful = not math.isfinite(chain[0][0] + _add_reduce(stack, None))
+        if careful:
+            if not (_all_finite_floats(chain[0]) and _all_finite_floats(chain[1])
+                    and np.isfinite(stack[0]).all()
+                    and np.isfinite(stack[:levels, :p]).all()):
+                return None
+            for row in self._unused_rows:
+                unused = stack[row, p]
+                unused[~np.isfinite(unused)] = 0.0
         # The level decides the freeze before the held memories are advanced.
-        singular = self.sample_index < self.parameter_count
-        lambda_p = _lambda_min_one(p_tri[self._lookup], singular)
-        level = lambda_p if monitor is None else _lambda_min_one(monitor[self._lookup],
-                                                                 singular)
-        frozen = bool(level < self.settings.freeze_threshold)
-        inverse = self._inverse
-        ls_vector = self._ls_vector
-        if not frozen and self.method == 'adaptive':
-            decay = self._gain_decay
-            inverse = decay * self._inverse + half * (decay * self._outer + outer)
-        elif not frozen and self.method == 'ls':
-            inverse = 1.0 * self._inverse + half * (self._outer + outer)
-            ls_vector = 1.0 * self._ls_vector + half * (self._cross + cross)
-        checks += [inverse, ls_vector]
-        if not np.isfinite(np.concatenate([item.ravel() for item in checks])).all():
-            return None
-        theta = self._theta
+        lambda_p = level = 0.0
+        if index >= p:
+            lambda_p = level = _level(stack[0, :p])
+            if levels > 1:
+                level = _level(stack[1, :p])
+        frozen = level < self._freeze_threshold
+        if memory is not None:
+            if frozen:
+                stack[memory] = self._stack[memory]
+            elif careful and not np.isfinite(
+                    stack[memory, :p] if self.method == 'adaptive' else stack[memory]).all():
+                return None
+        theta, theta_list = self._theta, self._theta_list
         if not frozen:
-            if self.method == 'adaptive':
-                transition, offset = self._adaptive_solution(inverse[None], p_tri[None],
-                                                             q_vec[None])
-                candidate = transition[0] @ theta + offset[0]
-            elif self.method == 'gradient':
-                stiffness = 0.0
-                for gain, value in zip(self._gradient_list, psi.tolist()):
-                    stiffness = stiffness + gain * value * value
-                factor = _phi1_step(np.array([stiffness * self.sample_period_s]),
-                                    self.sample_period_s)
-                direction = self._gradient_gain * psi * factor[0]
-                candidate = theta + direction * (y - psi @ theta)
-            else:
-                candidate = self._ls_solution(inverse[None], ls_vector[None])[0]
-            if np.isfinite(candidate).all():
-                theta = candidate
+            candidate = self._law(stack, theta, psi, values, y)
+            candidate_list = None if candidate is None else candidate.tolist()
+            if candidate_list is not None and _all_finite_floats(candidate_list):
+                theta, theta_list = candidate, candidate_list
             else:
                 self.rejected_updates += 1
-        modal, valid = self._extractor.one(theta)
-        carried = modal if valid else self._modal
-        output = np.concatenate([theta, carried, [lambda_p, level, float(valid), float(frozen)]])
-        self.regressor._commit(np.array([y]), chain[None], psi[None])
-        self._outer, self._cross, self._p, self._q = outer, cross, p_tri, q_vec
-        if monitor is not None:
-            self._monitor = monitor
-        self._inverse, self._ls_vector = inverse, ls_vector
-        self._theta = theta.copy()
-        self._modal = carried.copy()
-        self.modal_valid = valid
+        if index % self._modal_every == 0:
+            extracted = self._extracted
+            if extracted is not None and extracted[0] is theta:
+                _, modal, valid = extracted
+            else:
+                modal, valid = self._extractor.one(theta_list)
+                self._extracted = (theta, modal, valid)
+            if valid:
+                self._modal = modal
+            self.modal_valid = valid
+        regressor._commit_one(y, chain, psi)
+        self._outer = outer
+        self._stack = stack
+        self._theta, self._theta_list = theta, theta_list
         self.frozen = frozen
         self.lambda_min_p = lambda_p
         self.excitation_level = level
-        self._output = output
-        return output.copy()
+        return np.array([*theta_list, *self._modal, lambda_p, level, float(self.modal_valid),
+                         float(frozen)])
 
     # -- many samples --------------------------------------------------------------------
 
@@ -1414,18 +1678,22 @@ class MultiModeEstimator:
         Stops before the first sample whose filters or matrices would not be finite.
         """
         count = ys.size
+        p = self.parameter_count
+        rows, cols = self._rows, self._cols
         half, forget = self._half_dt, self._forget
+        state, memory = self._stack, self._memory
         chain, psi = self.regressor._propagate(ys, us)
-        outer = psi[:, self._rows] * psi[:, self._cols]
+        outer = psi[:, rows] * psi[:, cols]
         cross = psi * ys[:, None]
-        outer_prev = np.concatenate([self._outer[None, :], outer[:-1]])
-        cross_prev = np.concatenate([self._cross[None, :], cross[:-1]])
-        p_tri = _recursion(forget, half * (forget * outer_prev + outer), self._p)
-        q_vec = _recursion(forget, half * (forget * cross_prev + cross), self._q)
+        outer_prev = np.concatenate([self._outer[rows, cols][None], outer[:-1]])
+        cross_prev = np.concatenate([self._outer[None, p], cross[:-1]])
+        p_tri = _recursion(forget, half * (forget * outer_prev + outer), state[0][rows, cols])
+        q_vec = _recursion(forget, half * (forget * cross_prev + cross), state[0, p])
         monitor = None
         if self._monitor_decay is not None:
             decay = self._monitor_decay
-            monitor = _recursion(decay, half * (decay * outer_prev + outer), self._monitor)
+            monitor = _recursion(decay, half * (decay * outer_prev + outer),
+                                 state[1][rows, cols])
         indices = self.sample_index + np.arange(count)
         lambda_p, level = self._levels(p_tri, monitor, indices)
         frozen = level < self.settings.freeze_threshold
@@ -1433,10 +1701,11 @@ class MultiModeEstimator:
         if self.method == 'adaptive':
             decay = self._gain_decay
             inverse = _held_recursion(decay, half * (decay * outer_prev + outer),
-                                      self._inverse, frozen)
+                                      state[memory][rows, cols], frozen)
         elif self.method == 'ls':
-            inverse = _held_recursion(1.0, half * (outer_prev + outer), self._inverse, frozen)
-            ls_vector = _held_recursion(1.0, half * (cross_prev + cross), self._ls_vector,
+            inverse = _held_recursion(1.0, half * (outer_prev + outer),
+                                      state[memory][rows, cols], frozen)
+            ls_vector = _held_recursion(1.0, half * (cross_prev + cross), state[memory, p],
                                         frozen)
         finite = (np.isfinite(psi).all(axis=1) & np.isfinite(chain).all(axis=(1, 2))
                   & np.isfinite(p_tri).all(axis=1) & np.isfinite(q_vec).all(axis=1))
@@ -1450,89 +1719,108 @@ class MultiModeEstimator:
             cut = slice(0, accepted)
             ys, psi, chain, frozen = ys[cut], psi[cut], chain[cut], frozen[cut]
             outer, cross, p_tri, q_vec = outer[cut], cross[cut], p_tri[cut], q_vec[cut]
-            lambda_p, level = lambda_p[cut], level[cut]
+            lambda_p, level, indices = lambda_p[cut], level[cut], indices[cut]
             monitor = None if monitor is None else monitor[cut]
             inverse = None if inverse is None else inverse[cut]
             ls_vector = None if ls_vector is None else ls_vector[cut]
         theta = self._parameter_sequence(ys, psi, p_tri, q_vec, frozen, inverse, ls_vector)
-        modal, valid = self._extractor(theta)
-        # Invalid extractions repeat the last valid values (zeros before the first).
-        last = np.maximum.accumulate(np.where(valid, np.arange(accepted), -1))
-        carried = np.where((last >= 0)[:, None], modal[np.maximum(last, 0)], self._modal[None])
+        carried, valid = self._modal_sequence(theta, indices)
         outputs = self._assemble(theta, carried, lambda_p, level, valid, frozen)
         self.regressor._commit(ys, chain, psi)
-        self._outer, self._cross = outer[-1].copy(), cross[-1].copy()
-        self._p, self._q = p_tri[-1].copy(), q_vec[-1].copy()
+        self._outer = np.append(psi[-1], ys[-1])[:, None] * psi[-1]
+        stack = np.zeros_like(state)
+        stack[0, :p] = p_tri[-1][self._lookup]
+        stack[0, p] = q_vec[-1]
         if monitor is not None:
-            self._monitor = monitor[-1].copy()
+            stack[1, :p] = monitor[-1][self._lookup]
         if inverse is not None:
-            self._inverse = inverse[-1].copy()
+            stack[memory, :p] = inverse[-1][self._lookup]
         if ls_vector is not None:
-            self._ls_vector = ls_vector[-1].copy()
-        self._theta = theta[-1].copy()
-        self._modal = carried[-1].copy()
+            stack[memory, p] = ls_vector[-1]
+        self._stack = stack
+        self._set_parameters(theta[-1].copy())
+        self._modal = tuple(carried[-1].tolist())
         self.modal_valid = bool(valid[-1])
         self.frozen = bool(frozen[-1])
         self.lambda_min_p = float(lambda_p[-1])
         self.excitation_level = float(level[-1])
-        self._output = outputs[-1].copy()
         return outputs, accepted
+
+    def _modal_sequence(self, theta: FloatArray, indices: NDArray[np.intp]
+                        ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """The published modal values and ``modal_valid`` (N, 3n), (N,) for Theta_hat (N, p).
+
+        The extraction runs at the scheduled samples; invalid extractions, and samples in
+        between, repeat the last valid values (zeros before the first).
+        """
+        count = theta.shape[0]
+        positions = np.arange(count)
+        scheduled = np.flatnonzero(indices % self._modal_every == 0)
+        modal = np.full((count, 3 * self.n_modes), np.nan)
+        valid = np.zeros(count, dtype=bool)
+        if scheduled.size:
+            modal[scheduled], valid[scheduled] = self._extractor(theta[scheduled])
+        extracted = np.zeros(count, dtype=bool)
+        extracted[scheduled] = True
+        last_extraction = np.maximum.accumulate(np.where(extracted, positions, -1))
+        published = np.where(last_extraction >= 0, valid[np.maximum(last_extraction, 0)],
+                             self.modal_valid)
+        last = np.maximum.accumulate(np.where(valid, positions, -1))
+        carried = np.where((last >= 0)[:, None], modal[np.maximum(last, 0)],
+                           np.array(self._modal)[None])
+        return carried, published
 
     def _parameter_sequence(self, ys: FloatArray, psi: FloatArray, p_tri: FloatArray,
                             q_vec: FloatArray, frozen: NDArray[np.bool_],
                             inverse: FloatArray | None,
                             ls_vector: FloatArray | None) -> FloatArray:
-        """Theta_hat at every sample (N, p); refused updates keep the previous value."""
-        count, p = psi.shape
-        active = np.flatnonzero(~frozen)
-        if self.method == 'adaptive':
-            assert inverse is not None
-            transition = np.full((count, p, p), np.nan)
-            offset = np.full((count, p), np.nan)
-            if active.size:
-                transition[active], offset[active] = self._adaptive_solution(
-                    inverse[active], p_tri[active], q_vec[active])
+        """Theta_hat at every sample (N, p); refused updates keep the previous value.
 
-            def update(k: int, current: FloatArray) -> FloatArray:
-                return transition[k] @ current + offset[k]
-        elif self.method == 'gradient':
-            gain = self._gradient_gain
-            stiffness = np.zeros(count)
-            for i in range(p):
-                stiffness = stiffness + gain[i] * psi[:, i] * psi[:, i]
-            factor = _phi1_step(stiffness * self.sample_period_s, self.sample_period_s)
-            direction = gain[None, :] * psi * factor[:, None]
-
-            def update(k: int, current: FloatArray) -> FloatArray:
-                return current + direction[k] * (ys[k] - psi[k] @ current)
-        else:
-            assert inverse is not None and ls_vector is not None
-            solved = np.full((count, p), np.nan)
-            if active.size:
-                solved[active] = self._ls_solution(inverse[active], ls_vector[active])
-
-            def update(k: int, current: FloatArray) -> FloatArray:
-                return solved[k]
-        theta = np.empty((count, p))
+        Each update is the step's, on the same matrices (so the same bits).
+        """
+        held = frozen.tolist()
+        rows: list = []
         current = self._theta
-        for k in range(count):
-            if not frozen[k]:
-                current = update(k, current)
-            theta[k] = current
-        bad = ~np.isfinite(theta).all(axis=1)
-        if bad.any():
-            # Redo from the first non-finite row, refusing non-finite updates one by one.
-            first = int(np.argmax(bad))
-            current = theta[first - 1] if first else self._theta
-            for k in range(first, count):
-                if not frozen[k]:
-                    candidate = update(k, current)
-                    if np.isfinite(candidate).all():
+        if self.method == 'gradient':
+            gain = self._gradient_gain
+            stiffness = np.zeros(psi.shape[0])
+            for i in range(psi.shape[1]):
+                stiffness = stiffness + gain[i] * psi[:, i] * psi[:, i]
+            dt = self.sample_period_s
+            factor = np.array([_gradient_factor(x) for x in (stiffness * dt).tolist()]) * dt
+            direction = gain[None, :] * psi * factor[:, None]
+            for k, y in enumerate(ys.tolist()):
+                if not held[k]:
+                    candidate = current + direction[k] * (y - psi[k].dot(current))
+                    if _all_finite_floats(candidate.tolist()):
                         current = candidate
                     else:
                         self.rejected_updates += 1
-                theta[k] = current
-        return theta
+                rows.append(current)
+            return np.array(rows).reshape(len(rows), psi.shape[1])
+        assert inverse is not None
+        active = np.flatnonzero(~frozen)
+        if self.method == 'adaptive':
+            system, left, step_q = self._adaptive_system(
+                inverse[active][:, self._lookup], p_tri[active][:, self._lookup],
+                q_vec[active])
+        else:
+            assert ls_vector is not None
+            system, right = inverse[active][:, self._lookup], ls_vector[active]
+        j = 0
+        for k in range(len(held)):
+            if not held[k]:
+                if self.method == 'adaptive':
+                    candidate = self._adaptive_update(system[j], left[j], step_q[j], current)
+                else:
+                    candidate = _spd_solve(system[j], right[j])
+                j += 1
+                if candidate is not None and _all_finite_floats(candidate.tolist()):
+                    current = candidate
+                else:
+                    self.rejected_updates += 1
+            rows.append(current)
+        return np.array(rows).reshape(len(rows), psi.shape[1])
 
     # -- public streaming interface ------------------------------------------------------
 
@@ -1547,16 +1835,23 @@ class MultiModeEstimator:
             Piezo voltage [V] held over [t_(k-1), t_k) (unused at k = 0).
         """
         y, u = float(y), float(u)
-        if not (math.isfinite(y) and math.isfinite(u)):
+        if not (-math.inf < y < math.inf and -math.inf < u < math.inf):
             self.rejected_updates += 1
-            return self._output.copy()
-        if self.sample_index == 0:
+            return self._published()
+        if self.regressor.sample_index == 0:
             return self._first(y)
-        with np.errstate(all='ignore'):
-            output = self._advance_one(y, u)
+        if _extobj_contextvar is None:
+            with np.errstate(all='ignore'):
+                output = self._advance_one(y, u)
+        else:
+            token = _extobj_contextvar.set(_QUIET_FLOATS)     # np.errstate(all='ignore')
+            try:
+                output = self._advance_one(y, u)
+            finally:
+                _extobj_contextvar.reset(token)
         if output is None:
             self.rejected_updates += 1
-            return self._output.copy()
+            return self._published()
         return output
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
@@ -1570,7 +1865,7 @@ class MultiModeEstimator:
         while start < ys.size:
             if not (math.isfinite(ys[start]) and math.isfinite(us[start])):
                 self.rejected_updates += 1
-                out[start] = self._output
+                out[start] = self._published()
                 start += 1
                 continue
             if self.sample_index == 0:
@@ -1584,6 +1879,6 @@ class MultiModeEstimator:
             start += accepted
             if start < stop:
                 self.rejected_updates += 1
-                out[start] = self._output
+                out[start] = self._published()
                 start += 1
         return out
