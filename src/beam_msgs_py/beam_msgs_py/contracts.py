@@ -456,20 +456,41 @@ CONTROLLER_COMMAND = TopicContract(
                  '"add" mode sums it with the excitation onto /beam/command'),
     channels=(Channel('piezo_voltage_v', 'V', 'controller voltage for [t_k, t_(k+1))'),),
 )
+CONTROLLER_STATE = TopicContract(
+    name='/beam/control/state',
+    msg_type=JointState,
+    qos=SAMPLE_QOS,
+    qos_name='SAMPLE_QOS',
+    description=('Controller internals answering sample k (x1 = tip / W1(L), the first-mode '
+                 'coordinate of (5.3)/(6.1))'),
+    channels=(
+        Channel('x1_m', 'm', 'first-mode displacement used by the law'),
+        Channel('x2_m_per_s', 'm/s', 'its velocity (Euler difference or Levant)'),
+        Channel('z_m_per_s', 'm/s', 'sliding variable z = alpha x1 + x2 (5.22)/(6.8)'),
+        Channel('unknown_dynamics_mps2', 'm/s^2',
+                'F_w_hat compensated by the usde laws (0 otherwise)'),
+        Channel('stiffness_hat_per_s2', '1/s^2',
+                'Theta1_hat of (6.1) (adaptive), else the model k1'),
+        Channel('damping_hat_per_s', '1/s', 'Theta2_hat of (6.1) (adaptive), else the model c1'),
+        Channel('requested_v', 'V', 'the law before the actuator limits'),
+        Channel('saturated', '-', '1 while the request is clipped or slew-limited'),
+        Channel('adaptation_frozen', '-', '1 while the adaptive parameters are frozen'),
+    ),
+)
 CONTROL_DIAGNOSTICS = TopicContract(
     name='/beam/control/diagnostics',
     msg_type=DiagnosticArray,
     qos=DIAGNOSTICS_QOS,
     qos_name='DIAGNOSTICS_QOS',
-    description='Controller counters: saturation, watchdog, internal estimates',
-    status='planned',
+    description=('Controller counters: samples, rejected samples, saturated commands, '
+                 'watchdog trips and 0 V commands; level WARN while the watchdog holds 0 V'),
 )
 
 TOPICS: tuple[TopicContract, ...] = (
     MEASUREMENT, COMMAND, TRUE_OUTPUT, TRUE_STATE, TRUE_MODAL, CLOCK, PLANT_DIAGNOSTICS,
     DIFFERENTIATOR_STATES, ONE_MODE_STATES, ONE_MODE_PARAMETERS, ONE_MODE_MODAL,
     MULTI_MODE_PARAMETERS, MULTI_MODE_MODAL, DISTURBANCE_ESTIMATE, ESTIMATION_DIAGNOSTICS,
-    CONTROLLER_COMMAND, CONTROL_DIAGNOSTICS,
+    CONTROLLER_COMMAND, CONTROLLER_STATE, CONTROL_DIAGNOSTICS,
 )
 
 

@@ -65,6 +65,13 @@ class PlantConfig:
     release_shape : str
         'static': the static tip-load deflection shape; 'thesis': the thesis's (2.113)
         collocation for Galerkin and a linear profile for FD.
+    disturbance_step_v, disturbance_step_time_s, disturbance_sine_amplitude_v, \
+    disturbance_sine_frequency_hz : float
+        Injected input disturbance d(t) = step (from its time on) + A sin(2 pi f t), in volts
+        at the piezo, added inside the beam after the actuator limits and not reported on the
+        applied-voltage channel: an unknown, matched force. Held over each sample period at
+        its value at t_k. On a one-mode model it is the lumped force F_w = b1 d [m/s^2] of
+        (5.3). All zero by default.
     """
 
     model: str = 'galerkin'
@@ -88,6 +95,10 @@ class PlantConfig:
     amplifier_gain: float = 1.0
     voltage_min_v: float = -100.0
     voltage_max_v: float = 250.0
+    disturbance_step_v: float = 0.0
+    disturbance_step_time_s: float = 0.0
+    disturbance_sine_amplitude_v: float = 0.0
+    disturbance_sine_frequency_hz: float = 0.0
 
     def __post_init__(self) -> None:
         validate_config(self)
@@ -163,6 +174,23 @@ def validate_config(cfg: PlantConfig) -> None:
         raise PlantConfigError(
             'voltage_min_v', f'need voltage_min_v < voltage_max_v, got {cfg.voltage_min_v}, '
             f'{cfg.voltage_max_v}')
+    for name in ('disturbance_step_v', 'disturbance_sine_amplitude_v'):
+        value = getattr(cfg, name)
+        if not (math.isfinite(value) and abs(value) <= 1e4):
+            raise PlantConfigError(name, f'must be finite with |d| <= 1e4 V, got {value}')
+    for name in ('disturbance_step_time_s', 'disturbance_sine_frequency_hz'):
+        value = getattr(cfg, name)
+        if not (math.isfinite(value) and value >= 0.0):
+            raise PlantConfigError(name, f'must be finite and >= 0, got {value}')
+
+
+def disturbance_v(cfg: PlantConfig, time_s: float) -> float:
+    """The injected input disturbance d(t) [V] of ``cfg`` at ``time_s`` [s]."""
+    value = cfg.disturbance_step_v if time_s >= cfg.disturbance_step_time_s else 0.0
+    if cfg.disturbance_sine_amplitude_v:
+        value += cfg.disturbance_sine_amplitude_v * math.sin(
+            2.0 * math.pi * cfg.disturbance_sine_frequency_hz * time_s)
+    return value
 
 
 def build_model(cfg: PlantConfig) -> LinearBeamModel:
@@ -217,6 +245,7 @@ class PlantSimulation:
             tip_noise_std_m=cfg.tip_noise_std_m, strain_noise_std=cfg.strain_noise_std,
             tip_quantum_m=cfg.tip_quantum_m, strain_quantum=cfg.strain_quantum,
             seed=cfg.noise_seed)
+        self._disturbed = bool(cfg.disturbance_step_v or cfg.disturbance_sine_amplitude_v)
         self.actuator = ActuatorChain(
             amplifier_gain=cfg.amplifier_gain, voltage_min_v=cfg.voltage_min_v,
             voltage_max_v=cfg.voltage_max_v)
@@ -254,7 +283,11 @@ class PlantSimulation:
         """
         self.sample()
         applied = self.actuator.apply(command_v)
-        self.simulator.step(applied)
+        if self._disturbed:
+            time_s = self.index / self.config.sample_rate_hz
+            self.simulator.step(applied + disturbance_v(self.config, time_s))
+        else:
+            self.simulator.step(applied)
         self.applied_voltage_v = applied
         self.index += 1
         self._sampled = None

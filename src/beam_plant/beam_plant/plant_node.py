@@ -88,6 +88,15 @@ PARAMETERS: ParameterSpecs = {
         'Amplifier gain, applied = gain * command [V/V]', 1e-6, 1e3)),
     'voltage_min_v': (-100.0, float_descriptor('Lower piezo voltage limit [V]', -1e4, 1e4)),
     'voltage_max_v': (250.0, float_descriptor('Upper piezo voltage limit [V]', -1e4, 1e4)),
+    'disturbance_step_v': (0.0, float_descriptor(
+        'Injected input disturbance: step size, added after the voltage limits and not '
+        'reported (a matched unknown force; F_w = b1 d on a one-mode model) [V]', -1e4, 1e4)),
+    'disturbance_step_time_s': (0.0, float_descriptor(
+        'Simulated time the disturbance step starts [s]', 0.0, 1e7)),
+    'disturbance_sine_amplitude_v': (0.0, float_descriptor(
+        'Injected input disturbance: sine amplitude [V]', -1e4, 1e4)),
+    'disturbance_sine_frequency_hz': (0.0, float_descriptor(
+        'Injected input disturbance: sine frequency [Hz]', 0.0, 1e5)),
     'mode': ('lockstep', text_descriptor("Scheduling: 'lockstep' or 'realtime'")),
     'realtime_scheduler': ('deadline', text_descriptor(
         "Realtime only: 'deadline' (sleep until each sample time, spin for the reply in "
