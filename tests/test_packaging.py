@@ -27,7 +27,7 @@ EXPECTED_EXEC_DEPENDS = {
     'beam_msgs_py': {'rclpy', 'std_msgs', 'sensor_msgs', 'builtin_interfaces', 'python3-numpy'},
     'beam_plant': {'beam_msgs_py', 'rosgraph_msgs'} | ROS_RUNTIME | NUMERICS,
     'beam_estimation': {'beam_msgs_py'} | ROS_RUNTIME | NUMERICS,
-    'beam_control': {'beam_msgs_py'} | ROS_RUNTIME | NUMERICS,
+    'beam_control': {'beam_msgs_py', 'beam_estimation'} | ROS_RUNTIME | NUMERICS,
     'beam_daq_bridge': {'beam_msgs_py', 'python3-numpy'} | ROS_RUNTIME,
     'beam_bringup': (
         {'beam_msgs_py', 'beam_plant', 'rosgraph_msgs', 'python3-yaml', 'python3-matplotlib',
@@ -40,7 +40,7 @@ EXPECTED_EXECUTABLES = {
     'beam_plant': {'plant'},
     'beam_estimation': {'differentiator', 'one_mode_estimator', 'multi_mode_estimator',
                         'unknown_dynamics_estimator'},
-    'beam_control': {'excitation'},
+    'beam_control': {'controller', 'excitation'},
     'beam_daq_bridge': set(),
     'beam_bringup': {'run', 'null_controller', 'record'},
 }

@@ -7,6 +7,7 @@
   <maintainer email="beam-lab@example.com">Beam Lab</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>beam_estimation</exec_depend>
   <exec_depend>beam_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -20,6 +20,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'controller = beam_control.controller_node:main',
             'excitation = beam_control.excitation_node:main',
         ],
     },

@@ -65,7 +65,8 @@ def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: obj
                    ('beam_estimation', 'differentiator'),
                    ('beam_estimation', 'one_mode_estimator'),
                    ('beam_estimation', 'multi_mode_estimator'),
-                   ('beam_estimation', 'unknown_dynamics_estimator'))
+                   ('beam_estimation', 'unknown_dynamics_estimator'),
+                   ('beam_control', 'controller'), ('beam_control', 'excitation'))
     for package, name in executables:
         exe = colcon_workspace.executable(package, name)  # type: ignore[attr-defined]
         args = ['--ros-args', '-p', f'output:={tmp_path / "bag"}'] if name == 'record' else []
@@ -88,6 +89,8 @@ def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: obj
     ('beam_estimation.unknown_dynamics_node', ['-p', 'method:=kalman'], "'method'"),
     ('beam_estimation.one_mode_node', ['-p', 'output_gain:=0.0'], "'output_gain'"),
     ('beam_estimation.differentiator_node', ['-p', 'variant:=fancy'], "'variant'"),
+    ('beam_control.controller_node', ['-p', 'law:=lqr'], "'law'"),
+    ('beam_control.controller_node', ['-p', 'model_input_gain:=0.0'], "'model_input_gain'"),
 ])
 def test_estimators_refuse_bad_parameters(module: str, args: list[str], fragment: str) -> None:
     result = run([sys.executable, '-m', module, '--ros-args', '-p', 'sample_rate_hz:=800.0',

@@ -1,0 +1,126 @@
+"""Offline closed loop: a sampled plant and a :class:`VibrationController`, sample by sample.
+
+The plant is duck-typed (``beam_plant.plant.PlantSimulation`` is the real one): ``sample()``
+returns an object with ``stamp_ns`` (int, t_k [ns]), ``measured`` and ``true`` (arrays
+[tip displacement [m], strain [-], applied voltage over [t_(k-1), t_k) [V]]), and
+``advance(command_v)`` applies a command over [t_k, t_(k+1)) and returns the voltage that
+reached the piezo. Per sample k, in this order (the in-process node test reproduces it)::
+
+    s = plant.sample()
+    step = controller.step(s.measured[0], s.measured[2])
+    plant.advance(step.command_v)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from beam_control.controllers import ControlBatch, VibrationController
+
+PROGRESS_EVERY = 1000
+"""Samples between calls of the ``progress`` callback."""
+
+
+@dataclass(frozen=True)
+class ClosedLoopRun:
+    """One closed-loop run, arrays over samples k = 0..N-1.
+
+    Attributes
+    ----------
+    stamp_ns : ndarray of int64
+        t_k [ns].
+    time_s : ndarray
+        t_k [s] (stamp_ns * 1e-9).
+    tip_measured_m, tip_true_m : ndarray
+        The tip displacement the controller saw, and without noise [m].
+    strain_measured : ndarray
+        The gauge strain reported [-].
+    applied_voltage_v : ndarray
+        The voltage applied over [t_(k-1), t_k) as reported at sample k [V].
+    applied_command_v : ndarray
+        What ``advance`` returned for the command of sample k: the voltage applied over
+        [t_k, t_(k+1)) [V].
+    command_v, requested_v, saturated, x1, x2, z, unknown_dynamics_mps2, parameters,
+    adaptation_frozen : ndarray
+        The :class:`~beam_control.controllers.ControlStep` fields (parameters (N, 2)).
+    """
+
+    stamp_ns: NDArray[np.int64]
+    time_s: NDArray[np.float64]
+    tip_measured_m: NDArray[np.float64]
+    tip_true_m: NDArray[np.float64]
+    strain_measured: NDArray[np.float64]
+    applied_voltage_v: NDArray[np.float64]
+    applied_command_v: NDArray[np.float64]
+    command_v: NDArray[np.float64]
+    requested_v: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    x1: NDArray[np.float64]
+    x2: NDArray[np.float64]
+    z: NDArray[np.float64]
+    unknown_dynamics_mps2: NDArray[np.float64]
+    parameters: NDArray[np.float64]
+    adaptation_frozen: NDArray[np.bool_]
+
+    @property
+    def control(self) -> ControlBatch:
+        """The controller's outputs as a :class:`ControlBatch`."""
+        return ControlBatch(
+            command_v=self.command_v, requested_v=self.requested_v, saturated=self.saturated,
+            x1=self.x1, x2=self.x2, z=self.z, unknown_dynamics_mps2=self.unknown_dynamics_mps2,
+            parameters=self.parameters, adaptation_frozen=self.adaptation_frozen)
+
+
+def simulate_closed_loop(plant: Any, controller: VibrationController, n_samples: int,
+                         progress: Callable[[int, int], None] | None = None) -> ClosedLoopRun:
+    """Run ``n_samples`` samples of plant and controller from their current states.
+
+    Parameters
+    ----------
+    plant : object
+        ``sample()`` and ``advance(command_v)`` as described in the module docstring.
+    controller : VibrationController
+        Stepped once per sample with the measured tip and applied voltage.
+    n_samples : int
+        N >= 0.
+    progress : callable, optional
+        ``progress(done, n_samples)``, called every :data:`PROGRESS_EVERY` samples and
+        at the end.
+
+    Returns
+    -------
+    ClosedLoopRun
+    """
+    n = int(n_samples)
+    if n < 0:
+        raise ValueError(f'n_samples must be >= 0, got {n_samples}')
+    stamps = np.empty(n, dtype=np.int64)
+    measured = np.empty((n, 3))
+    true = np.empty((n, 3))
+    applied = np.empty(n)
+    rows = []
+    for k in range(n):
+        current = plant.sample()
+        stamps[k] = current.stamp_ns
+        measured[k] = current.measured
+        true[k] = current.true
+        step = controller.step(current.measured[0], current.measured[2])
+        rows.append((step.command_v, step.requested_v, step.saturated, step.x1, step.x2,
+                     step.z, step.unknown_dynamics_mps2, step.parameters[0],
+                     step.parameters[1], step.adaptation_frozen))
+        applied[k] = plant.advance(step.command_v)
+        if progress is not None and ((k + 1) % PROGRESS_EVERY == 0 or k + 1 == n):
+            progress(k + 1, n)
+    control = ControlBatch.from_rows(rows)
+    return ClosedLoopRun(
+        stamp_ns=stamps, time_s=stamps * 1e-9, tip_measured_m=measured[:, 0].copy(),
+        tip_true_m=true[:, 0].copy(), strain_measured=measured[:, 1].copy(),
+        applied_voltage_v=measured[:, 2].copy(), applied_command_v=applied,
+        command_v=control.command_v, requested_v=control.requested_v,
+        saturated=control.saturated, x1=control.x1, x2=control.x2, z=control.z,
+        unknown_dynamics_mps2=control.unknown_dynamics_mps2, parameters=control.parameters,
+        adaptation_frozen=control.adaptation_frozen)

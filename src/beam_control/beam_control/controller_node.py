@@ -1,0 +1,412 @@
+"""Controller node: closes the loop on the plant or the DAQ bridge, inside actuator limits.
+
+Each valid sample k on ``/beam/measurement`` is answered on ``/beam/command`` with the law's
+voltage, stamped t_k (so lockstep runs are exact), and the law's internals on
+``/beam/control/state``. The law is :class:`beam_control.controllers.VibrationController`
+(parameter ``law``: none, pd, pd_classic, usde, usde_eso, usde_rbfnn, adaptive); the node only
+adapts messages and parameters to it. Remap ``/beam/command`` to ``/beam/control/command``
+to add an excitation on top (excitation node, ``mode = add``).
+
+Safety, always on:
+
+- every command is clipped to [voltage_min_v, voltage_max_v] and, optionally, slew-limited;
+- a non-finite sample is answered with 0 V (stamped with that sample) and counted; a sample
+  whose stamp does not advance is dropped and counted; neither changes the law's state;
+- watchdog: when no valid sample has arrived for ``stale_after_samples`` sample periods of
+  wall time, the node publishes 0 V every sample period, stamped with the sample times the
+  stream would have had, and raises a WARN diagnostic. When samples return, control
+  resumes; if their stamps skipped more than ``stale_after_samples`` periods, the law first
+  restarts its filters and velocity estimate and keeps its adapted parameters (samples that
+  were only late continue the law as they are);
+- no path publishes a non-finite command.
+
+Run: ``ros2 run beam_control controller --ros-args -p law:=usde`` or
+``python -m beam_control.controller_node``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Sequence
+
+from beam_estimation.unknown_dynamics import NominalModel
+from beam_estimation.velocity import VELOCITY_SOURCES
+from beam_msgs_py import contracts
+from beam_msgs_py.node_main import run_node
+from beam_msgs_py.params import (
+    float_descriptor,
+    int_descriptor,
+    markdown_parameter_table,
+    ParameterSpecs,
+    text_descriptor,
+)
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from beam_control.actuator import ActuatorLimits
+from beam_control.controllers import ControllerSettings, LAWS, VibrationController
+
+PARAMETERS: ParameterSpecs = {
+    'law': ('pd', text_descriptor(f'Control law: {", ".join(LAWS)}', read_only=True)),
+    'sample_rate_hz': (800.0, float_descriptor(
+        'Sample rate f_s the law is discretised for [Hz]; the stream period is checked '
+        'against it', 1.0, 1e5, read_only=True)),
+    'model_stiffness_per_s2': (1532.98, float_descriptor(
+        'Controller model k1 of (5.3) [1/s^2]', 0.0, 1e9, read_only=True)),
+    'model_damping_per_s': (1.62, float_descriptor(
+        'Controller model c1 of (5.3) [1/s]', -1e6, 1e6, read_only=True)),
+    'model_input_gain': (9.64, float_descriptor(
+        'Controller model b1 of (5.3), nonzero [m/(s^2 V)]', -1e6, 1e6, read_only=True)),
+    'tip_mode_shape': (-2.0, float_descriptor(
+        'W1(L): the law uses x1 = tip displacement / W1(L), nonzero [-]', -1e3, 1e3,
+        read_only=True)),
+    'velocity_source': ('euler', text_descriptor(
+        f'x2 from x1: {" or ".join(VELOCITY_SOURCES)} (Euler difference, the thesis\'s '
+        'real-time choice, or the Levant differentiator)', read_only=True)),
+    'measurement_lowpass_hz': (0.0, float_descriptor(
+        'Second-order Butterworth low-pass on the measured tip against spillover, 0 = none '
+        '[Hz]', 0.0, 1e5, read_only=True)),
+    'lipschitz_bound': (100.0, float_descriptor(
+        "Levant bound on |x1''| [m/s^2]", 1e-9, 1e12, read_only=True)),
+    'alpha': (20.0, float_descriptor(
+        'alpha of z = alpha x1 + x2, (5.22)/(6.8) [1/s]', 0.0, 1e5)),
+    'beta': (100.0, float_descriptor('beta of (5.23)/(6.10) [1/s]', 0.0, 1e6)),
+    'kp': (2e5, float_descriptor('pd_classic proportional gain [V/m]', 0.0, 1e9)),
+    'kd': (0.15, float_descriptor('pd_classic derivative gain [V s/m]', 0.0, 1e9)),
+    'filter_time_constant_s': (0.001, float_descriptor(
+        'kf of the filters (5.4)/(6.2) [s]', 1e-6, 10.0, read_only=True)),
+    'observer_bandwidth_rad_s': (1000.0, float_descriptor(
+        'ESO bandwidth: error poles (s + w)^3 (5.21) [rad/s]', 1e-3, 1e6, read_only=True)),
+    'rbf_learning_gain': (1e4, float_descriptor(
+        'RBFNN weight gain Gamma_w (5.19) [-]', 1e-9, 1e15, read_only=True)),
+    'rbf_forgetting_rate_1ps': (800.0, float_descriptor(
+        'RBFNN forgetting rate l (5.18) [1/s]', 1e-9, 1e9, read_only=True)),
+    'rbf_width': (5.0, float_descriptor(
+        'RBFNN Gaussian width (5.14) [-]', 1e-9, 1e9, read_only=True)),
+    'adaptation_gain_stiffness': (1e11, float_descriptor(
+        'Gamma of (6.11) on Theta1 (stiffness) [-]', 0.0, 1e20)),
+    'adaptation_gain_damping': (1e8, float_descriptor(
+        'Gamma of (6.11) on Theta2 (damping) [-]', 0.0, 1e20)),
+    'forgetting_rate_1ps': (0.1, float_descriptor(
+        'Forgetting rate l of P and Q (6.5) [1/s]', 1e-9, 1e6, read_only=True)),
+    'initial_from_model': (True, text_descriptor(
+        'Adaptive: start Theta_hat at the model (k1, c1); false = at initial_stiffness_per_s2 '
+        'and initial_damping_per_s', read_only=True)),
+    'initial_stiffness_per_s2': (0.0, float_descriptor(
+        'Adaptive: Theta1_hat(0) when initial_from_model is false [1/s^2]', -1e9, 1e9,
+        read_only=True)),
+    'initial_damping_per_s': (0.0, float_descriptor(
+        'Adaptive: Theta2_hat(0) when initial_from_model is false [1/s]', -1e6, 1e6,
+        read_only=True)),
+    'stiffness_bounds_min_per_s2': (0.0, float_descriptor(
+        'Adaptive: projection box, lowest Theta1_hat [1/s^2]', -1e9, 1e9, read_only=True)),
+    'stiffness_bounds_max_per_s2': (1e6, float_descriptor(
+        'Adaptive: projection box, highest Theta1_hat [1/s^2]', -1e9, 1e9, read_only=True)),
+    'damping_bounds_min_per_s': (-1e3, float_descriptor(
+        'Adaptive: projection box, lowest Theta2_hat [1/s]', -1e6, 1e6, read_only=True)),
+    'damping_bounds_max_per_s': (1e3, float_descriptor(
+        'Adaptive: projection box, highest Theta2_hat [1/s]', -1e6, 1e6, read_only=True)),
+    'voltage_min_v': (-100.0, float_descriptor(
+        'Lowest command [V] (thesis Ch. 5: -100 V)', -1e4, 1e4)),
+    'voltage_max_v': (250.0, float_descriptor(
+        'Highest command [V] (thesis Ch. 5: +250 V)', -1e4, 1e4)),
+    'slew_rate_v_per_s': (0.0, float_descriptor(
+        'Largest command change per second, 0 = no limit [V/s]', 0.0, 1e9)),
+    'stale_after_samples': (2, int_descriptor(
+        'Watchdog: wall time without a valid sample, in sample periods, after which the '
+        'command is 0 V [-]', 1, 10_000_000)),
+    'diagnostics_period_s': (1.0, float_descriptor(
+        'Sample time between diagnostics messages [s]', 1e-3, 1e6)),
+}
+
+RUNTIME_GAINS = {
+    'alpha': 'alpha', 'beta': 'beta', 'kp': 'kp', 'kd': 'kd',
+}
+
+
+def parameter_table() -> str:
+    """The README table of the controller node's parameters."""
+    return markdown_parameter_table(PARAMETERS)
+
+
+def _as_bool(name: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ('true', '1', 'yes'):
+        return True
+    if text in ('false', '0', 'no'):
+        return False
+    raise ValueError(f'parameter {name!r}: expected true or false, got {value!r}')
+
+
+def settings_from_parameters(values: dict[str, Any]) -> ControllerSettings:
+    """The :class:`ControllerSettings` the node's parameter values describe.
+
+    Raises
+    ------
+    ValueError
+        Naming the offending parameter.
+    """
+    law = str(values['law'])
+    if law not in LAWS:
+        raise ValueError(f"parameter 'law': choose one of {list(LAWS)}, got {law!r}")
+    source = str(values['velocity_source'])
+    if source not in VELOCITY_SOURCES:
+        raise ValueError(f"parameter 'velocity_source': choose one of "
+                         f'{list(VELOCITY_SOURCES)}, got {source!r}')
+    if float(values['model_input_gain']) == 0.0:
+        raise ValueError("parameter 'model_input_gain': b1 must be nonzero")
+    if float(values['tip_mode_shape']) == 0.0:
+        raise ValueError("parameter 'tip_mode_shape': W1(L) must be nonzero")
+    if not float(values['voltage_min_v']) < float(values['voltage_max_v']):
+        raise ValueError(f"parameters 'voltage_min_v' < 'voltage_max_v' required, got "
+                         f"{values['voltage_min_v']} and {values['voltage_max_v']}")
+    for low, high in (('stiffness_bounds_min_per_s2', 'stiffness_bounds_max_per_s2'),
+                      ('damping_bounds_min_per_s', 'damping_bounds_max_per_s')):
+        if not float(values[low]) < float(values[high]):
+            raise ValueError(f'parameters {low!r} < {high!r} required, got {values[low]} and '
+                             f'{values[high]}')
+    model = NominalModel(stiffness=float(values['model_stiffness_per_s2']),
+                         damping=float(values['model_damping_per_s']),
+                         input_gain=float(values['model_input_gain']))
+    initial = None
+    if not _as_bool('initial_from_model', values['initial_from_model']):
+        initial = (float(values['initial_stiffness_per_s2']),
+                   float(values['initial_damping_per_s']))
+    try:
+        return ControllerSettings(
+            law=law, model=model, tip_mode_shape=float(values['tip_mode_shape']),
+            velocity_source=source, lipschitz_bound=float(values['lipschitz_bound']),
+            alpha=float(values['alpha']), beta=float(values['beta']),
+            kp=float(values['kp']), kd=float(values['kd']),
+            filter_time_constant_s=float(values['filter_time_constant_s']),
+            observer_bandwidth_rad_s=float(values['observer_bandwidth_rad_s']),
+            rbf_learning_gain=float(values['rbf_learning_gain']),
+            rbf_forgetting_rate_1ps=float(values['rbf_forgetting_rate_1ps']),
+            rbf_width=float(values['rbf_width']),
+            adaptation_gain=(float(values['adaptation_gain_stiffness']),
+                             float(values['adaptation_gain_damping'])),
+            forgetting_rate_1ps=float(values['forgetting_rate_1ps']),
+            initial_parameters=initial,
+            parameter_bounds=(
+                (float(values['stiffness_bounds_min_per_s2']),
+                 float(values['stiffness_bounds_max_per_s2'])),
+                (float(values['damping_bounds_min_per_s']),
+                 float(values['damping_bounds_max_per_s']))),
+            limits=limits_from_parameters(values),
+            measurement_lowpass_hz=float(values['measurement_lowpass_hz']),
+        )
+    except ValueError as error:
+        raise ValueError(f'controller settings: {error}') from None
+
+
+def limits_from_parameters(values: dict[str, Any]) -> ActuatorLimits:
+    """The actuator limits of the node's parameter values."""
+    return ActuatorLimits(voltage_min_v=float(values['voltage_min_v']),
+                          voltage_max_v=float(values['voltage_max_v']),
+                          slew_rate_v_per_s=float(values['slew_rate_v_per_s']))
+
+
+class ControllerNode(Node):
+    """The vibration controller on the graph (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('controller', **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.settings = settings_from_parameters(self._values)
+        self.sample_rate_hz = float(self._values['sample_rate_hz'])
+        self.period_ns = int(round(1e9 / self.sample_rate_hz))
+        self.controller = VibrationController(1.0 / self.sample_rate_hz, self.settings)
+        self.counters = {
+            'samples': 0, 'non_finite_samples': 0, 'out_of_order_samples': 0,
+            'stamp_gaps': 0, 'saturated_commands': 0, 'watchdog_trips': 0,
+            'watchdog_commands': 0, 'non_finite_commands': 0, 'period_mismatches': 0}
+        self.watchdog_active = False
+        self.watchdog_delay_s = math.nan
+        self._last_valid_wall = time.monotonic()
+        self._last_stamp_ns: int | None = None
+        self._watchdog_stamp_ns = 0
+        self._samples_since_diag = 0
+
+        self._pub_command = self.create_publisher(
+            contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+        self._pub_state = self.create_publisher(
+            contracts.CONTROLLER_STATE.msg_type, contracts.CONTROLLER_STATE.name,
+            contracts.CONTROLLER_STATE.qos)
+        self._pub_diag = self.create_publisher(
+            contracts.CONTROL_DIAGNOSTICS.msg_type, contracts.CONTROL_DIAGNOSTICS.name,
+            contracts.CONTROL_DIAGNOSTICS.qos)
+        self._write_command = contracts.COMMAND.writer()
+        self._write_state = contracts.CONTROLLER_STATE.writer()
+        self.add_on_set_parameters_callback(self.on_validate_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+        self._diag_every = max(1, int(round(
+            float(self._values['diagnostics_period_s']) * self.sample_rate_hz)))
+        # Two wall-clock timers: the stale timer restarts with every valid sample and fires
+        # only when none came for stale_after_samples periods; the zero timer then commands
+        # 0 V once per period until samples return.
+        stale = int(self._values['stale_after_samples'])
+        self._stale_timer = self.create_timer(stale / self.sample_rate_hz, self.on_stale)
+        self._stale_timer.cancel()  # armed by the first valid sample
+        self._zero_timer = self.create_timer(1.0 / self.sample_rate_hz, self.on_zero_period)
+        self._zero_timer.cancel()
+        self.create_subscription(
+            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
+            contracts.MEASUREMENT.qos)
+
+    # -- parameters ------------------------------------------------------------------------
+    def on_validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a change the settings reject, with their reason."""
+        values = dict(self._values)
+        values.update({p.name: p.value for p in params})
+        try:
+            settings_from_parameters(values)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply accepted runtime changes without losing the law's state."""
+        self._values.update({p.name: p.value for p in params})
+        names = {p.name for p in params}
+        changes: dict[str, Any] = {
+            RUNTIME_GAINS[name]: float(self._values[name]) for name in names & set(RUNTIME_GAINS)}
+        if names & {'adaptation_gain_stiffness', 'adaptation_gain_damping'}:
+            changes['adaptation_gain'] = (float(self._values['adaptation_gain_stiffness']),
+                                          float(self._values['adaptation_gain_damping']))
+        if names & {'voltage_min_v', 'voltage_max_v', 'slew_rate_v_per_s'}:
+            changes['limits'] = limits_from_parameters(self._values)
+        if changes:
+            self.controller.set_gains(**changes)
+            self.settings = self.controller.settings
+            self.get_logger().info(f'gains changed: {sorted(names)}')
+
+    # -- data ------------------------------------------------------------------------------
+    def on_measurement(self, msg: Any) -> None:
+        """Answer sample k with the law's command, stamped t_k."""
+        try:
+            stamp_ns, values = contracts.MEASUREMENT.decode(msg)
+        except contracts.NonFiniteSampleError:
+            self.counters['non_finite_samples'] += 1
+            self.get_logger().warning('non-finite sample: 0 V', throttle_duration_sec=1.0)
+            self._answer_invalid(msg)
+            return
+        except contracts.ContractViolation as error:
+            self.counters['non_finite_samples'] += 1
+            self.get_logger().warning(f'sample rejected: {error}; 0 V',
+                                      throttle_duration_sec=1.0)
+            self._answer_invalid(msg)
+            return
+        last = self._last_stamp_ns
+        if last is not None and stamp_ns <= last:
+            self.counters['out_of_order_samples'] += 1
+            self.get_logger().warning(f'sample at {stamp_ns} ns does not advance; dropped',
+                                      throttle_duration_sec=1.0)
+            return
+        if last is not None:
+            step_ns = stamp_ns - last
+            limit_ns = int(self._values['stale_after_samples']) * self.period_ns
+            if step_ns > limit_ns + self.period_ns // 2:
+                self.counters['stamp_gaps'] += 1
+                self.controller.reset(keep_parameters=True)
+            elif abs(step_ns - self.period_ns) > 0.01 * self.period_ns:
+                self.counters['period_mismatches'] += 1
+                if self.counters['period_mismatches'] == 1:
+                    self.get_logger().warning(
+                        f'stream period {step_ns} ns differs from the configured '
+                        f'{self.period_ns} ns (sample_rate_hz); the law assumes the latter')
+        self._last_stamp_ns = stamp_ns
+        self._last_valid_wall = time.monotonic()
+        self._stale_timer.reset()
+        if self.watchdog_active:
+            self.watchdog_active = False
+            self._zero_timer.cancel()
+            self.get_logger().info('samples are back: control resumes')
+            self._publish_diagnostics(stamp_ns)
+        step = self.controller.step(values[0], values[2])
+        command = step.command_v
+        if not math.isfinite(command):  # the law guarantees this; never publish one anyway
+            self.counters['non_finite_commands'] += 1
+            command = self.safe_command_v
+        self._pub_command.publish(self._write_command(stamp_ns, (command,)))
+        self._pub_state.publish(self._write_state(stamp_ns, (
+            step.x1, step.x2, step.z, step.unknown_dynamics_mps2, step.parameters[0],
+            step.parameters[1], _finite(step.requested_v), float(step.saturated),
+            float(step.adaptation_frozen))))
+        self.counters['samples'] += 1
+        if step.saturated:
+            self.counters['saturated_commands'] += 1
+        self._samples_since_diag += 1
+        if self._samples_since_diag >= self._diag_every:
+            self._publish_diagnostics(stamp_ns)
+
+    def _answer_invalid(self, msg: Any) -> None:
+        """A broken sample still gets its 0 V answer, so a lockstep plant keeps going."""
+        stamp_ns = contracts.stamp_to_ns(msg.header.stamp)
+        self._pub_command.publish(self._write_command(stamp_ns, (self.safe_command_v,)))
+        self._publish_diagnostics(stamp_ns)
+
+    @property
+    def safe_command_v(self) -> float:
+        """The command for broken or missing samples: 0 V, or the limit nearest to it."""
+        limits = self.controller.settings.limits
+        return min(max(0.0, limits.voltage_min_v), limits.voltage_max_v)
+
+    def on_stale(self) -> None:
+        """No valid sample for ``stale_after_samples`` periods: 0 V from now on."""
+        self._stale_timer.cancel()
+        if self.watchdog_active:
+            return
+        self.watchdog_active = True
+        self.counters['watchdog_trips'] += 1
+        self.watchdog_delay_s = time.monotonic() - self._last_valid_wall
+        self._watchdog_stamp_ns = self._last_stamp_ns or 0
+        stale = int(self._values['stale_after_samples'])
+        self.get_logger().warning(
+            f'no valid sample for {stale} sample periods: commanding 0 V until samples return')
+        self._publish_zero(stale)
+        self._publish_diagnostics(self._watchdog_stamp_ns)
+        self._zero_timer.reset()
+
+    def on_zero_period(self) -> None:
+        """Watchdog active: 0 V for the next sample time."""
+        if self.watchdog_active:
+            self._publish_zero(1)
+
+    def _publish_zero(self, periods: int) -> None:
+        self._watchdog_stamp_ns += periods * self.period_ns
+        self._pub_command.publish(self._write_command(self._watchdog_stamp_ns,
+                                                      (self.safe_command_v,)))
+        self.counters['watchdog_commands'] += 1
+
+    def _publish_diagnostics(self, stamp_ns: int) -> None:
+        self._samples_since_diag = 0
+        values: dict[str, object] = dict(self.counters)
+        values['law'] = self.settings.law
+        values['rejected_by_law'] = self.controller.rejected_samples
+        level, message = 0, 'ok'
+        if self.watchdog_active:
+            level, message = 1, 'watchdog: no valid samples, commanding 0 V'
+        elif self.counters['non_finite_samples'] or self.counters['out_of_order_samples']:
+            level, message = 1, 'bad samples rejected'
+        self._pub_diag.publish(contracts.diagnostics_message(
+            stamp_ns, f'beam_control/{self.get_name()}', level, message, values))
+
+
+def _finite(value: float) -> float:
+    return value if math.isfinite(value) else 0.0
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run beam_control controller``."""
+    return run_node(ControllerNode, 'controller', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
