@@ -129,6 +129,7 @@ def summarise_run(run: RecordedRun) -> dict[str, object]:
     summary['tip_rms_second_half_m'] = float(np.sqrt(np.mean(tip[half:] ** 2)))
     summary['dominant_frequency_rad_s'] = dominant_frequency(tip, 1e9 / period_ns)
     summary.update(summarise_estimates(run))
+    summary.update(summarise_control(run))
     if run.modal is not None and run.modal[0].size:
         summary['model_omega1_rad_s'] = float(run.modal[0][0])
         summary['model_zeta1'] = float(run.modal[1][0])
@@ -140,6 +141,37 @@ def summarise_run(run: RecordedRun) -> dict[str, object]:
                     'steps_per_second'):
             if key in last:
                 summary[f'plant_{key}'] = last[key]
+    return summary
+
+
+def summarise_control(run: RecordedRun) -> dict[str, object]:
+    """Closed-loop figures when a controller ran: settling, overshoot, peak |u|, energy, RMS.
+
+    Computed as :func:`beam_control.metrics.summarise_closed_loop` does offline, on the
+    noise-free tip of the ground-truth topic (the measured one on the bench) and the
+    commands answering each sample.
+    """
+    state = run.series.get(contracts.CONTROLLER_STATE.name)
+    cmd = run.series.get(contracts.COMMAND.name)
+    if state is None or cmd is None or state.stamps_ns.size < 2:
+        return {}
+    from beam_control.metrics import summarise_closed_loop
+
+    truth = run.series.get(contracts.TRUE_OUTPUT.name)
+    source = truth if truth is not None else run.series[contracts.MEASUREMENT.name]
+    tip = source.values[:, source.names.index('tip_displacement_m')]
+    answered = np.isin(source.stamps_ns, cmd.stamps_ns)
+    if not answered.all():
+        return {'control_error': 'some samples have no command'}
+    # the last command of each stamp is the one the plant applied
+    order = np.argsort(cmd.stamps_ns, kind='stable')
+    stamps, values = cmd.stamps_ns[order], cmd.values[order, 0]
+    last = np.searchsorted(stamps, source.stamps_ns, side='right') - 1
+    figures = summarise_closed_loop((source.stamps_ns - source.stamps_ns[0]) * 1e-9, tip,
+                                    values[last])
+    summary: dict[str, object] = {f'control_{k}': float(v) for k, v in figures.items()}
+    saturated = state.values[:, state.names.index('saturated')]
+    summary['control_saturated_fraction'] = float(saturated.mean())
     return summary
 
 

@@ -13,8 +13,9 @@ Safety, always on:
 - a non-finite sample is answered with 0 V (stamped with that sample) and counted; a sample
   whose stamp does not advance is dropped and counted; neither changes the law's state;
 - watchdog: when no valid sample has arrived for ``stale_after_samples`` sample periods of
-  wall time, the node publishes 0 V every sample period, stamped with the sample times the
-  stream would have had, and raises a WARN diagnostic. When samples return, control
+  wall time, the node publishes 0 V every sample period (once a second after the first
+  second), stamped with the sample times the stream would have had, and raises a WARN
+  diagnostic. When samples return, control
   resumes; if their stamps skipped more than ``stale_after_samples`` periods, the law first
   restarts its filters and velocity estimate and keeps its adapted parameters (samples that
   were only late continue the law as they are);
@@ -256,6 +257,10 @@ class ControllerNode(Node):
         self._stale_timer.cancel()  # armed by the first valid sample
         self._zero_timer = self.create_timer(1.0 / self.sample_rate_hz, self.on_zero_period)
         self._zero_timer.cancel()
+        # After one second of 0 V every period, once a second (a stream that ended).
+        self._slow_zero_timer = self.create_timer(1.0, self.on_slow_zero)
+        self._slow_zero_timer.cancel()
+        self._zero_periods_per_second = max(1, int(round(self.sample_rate_hz)))
         self.create_subscription(
             contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
             contracts.MEASUREMENT.qos)
@@ -327,6 +332,7 @@ class ControllerNode(Node):
         if self.watchdog_active:
             self.watchdog_active = False
             self._zero_timer.cancel()
+            self._slow_zero_timer.cancel()
             self.get_logger().info('samples are back: control resumes')
             self._publish_diagnostics(stamp_ns)
         step = self.controller.step(values[0], values[2])
@@ -372,12 +378,25 @@ class ControllerNode(Node):
             f'no valid sample for {stale} sample periods: commanding 0 V until samples return')
         self._publish_zero(stale)
         self._publish_diagnostics(self._watchdog_stamp_ns)
+        self._zero_periods = 0
         self._zero_timer.reset()
 
     def on_zero_period(self) -> None:
         """Watchdog active: 0 V for the next sample time."""
-        if self.watchdog_active:
-            self._publish_zero(1)
+        if not self.watchdog_active:
+            return
+        self._publish_zero(1)
+        self._zero_periods += 1
+        if self._zero_periods >= self._zero_periods_per_second:
+            self._zero_timer.cancel()
+            self._slow_zero_timer.reset()
+
+    def on_slow_zero(self) -> None:
+        """Watchdog active for over a second: 0 V once a second, with a diagnostic."""
+        if not self.watchdog_active:
+            return
+        self._publish_zero(self._zero_periods_per_second)
+        self._publish_diagnostics(self._watchdog_stamp_ns)
 
     def _publish_zero(self, periods: int) -> None:
         self._watchdog_stamp_ns += periods * self.period_ns

@@ -1,0 +1,313 @@
+"""Closed-loop study: every law on the thesis's plants, offline, with a table and a plot.
+
+The tip is released from 0.01 m and each law runs through
+:func:`beam_control.closed_loop.simulate_closed_loop` (the same code the controller node
+runs, exact to 1e-12, see ``tests/nodes/test_controller_node.py``). Cases:
+
+``one_mode``
+    The (2.110) one-mode plant with a matched disturbance (0.2 V step from 0.1 s plus a
+    0.1 V, 2 Hz sine, i.e. F_w = 9.64 d [m/s^2]), tip noise 1 um, and the controller's k1 and
+    c1 20 % low. Ch. 5 gains (alpha = 20, beta = 100, kf = 0.001) for pd and the usde laws,
+    Ch. 6 gains (alpha1 = 120, beta1 = 20, Gamma = diag(1e11, 1e8), l = 0.1) for adaptive.
+``one_mode_ch6``
+    The same plant and mismatch without the disturbance, as in the Ch. 6 simulation: pd and
+    adaptive with the Ch. 6 gains.
+``fd10_thesis_gains``
+    The physical FD beam, K = 10 nodes (20 states), with the one-mode Galerkin model of the
+    same beam as controller model and the thesis's gains: every model-based law is
+    unstable there (tip-sensing spillover into mode 2, see the README).
+``fd10``
+    The same plant with gains inside the spillover limit and a 15 Hz measurement low-pass
+    (alpha = 5, beta = 20; kf = 0.1 for the USDE, whose F_w_hat must not follow mode 2;
+    kf = 0.03 and the thesis's Gamma for adaptive, whose 20 kf warm-up must end before the
+    vibration does).
+``fd10_model_plus20``, ``fd10_model_minus20``
+    ``fd10`` with the controller's k1 and c1 20 % high and 20 % low: robustness to the
+    model error the USDE is there to compensate.
+``submerged``
+    The FD K = 10 beam submerged 0.24 m, its own one-mode Galerkin model, a 3 Hz low-pass,
+    alpha = 2, beta = 3, kf = 0.1.
+
+Usage: ``python -m beam_bringup.closed_loop_study [--cases fd10 submerged]
+[--output DIR] [--models]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import json
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Sequence
+
+from beam_control.closed_loop import ClosedLoopRun, simulate_closed_loop
+from beam_control.controllers import (
+    ControllerSettings,
+    one_mode_model_from_modal,
+    VibrationController,
+)
+from beam_control.metrics import summarise_closed_loop
+from beam_estimation.unknown_dynamics import NominalModel
+from beam_plant.plant import build_model, PlantConfig, PlantSimulation
+
+SAMPLE_RATE_HZ = 800.0
+MISMATCH = 0.8
+"""The one-mode cases' controller k1 and c1, as a fraction of the plant's."""
+
+CH5_GAINS = {'alpha': 20.0, 'beta': 100.0, 'filter_time_constant_s': 0.001}
+CH6_GAINS = {'alpha': 120.0, 'beta': 20.0, 'filter_time_constant_s': 0.001,
+             'adaptation_gain': (1e11, 1e8), 'forgetting_rate_1ps': 0.1}
+
+
+@dataclass(frozen=True)
+class LawRun:
+    """One law of a case: its label, settings and the thesis's figure to print beside it."""
+
+    label: str
+    settings: ControllerSettings
+    thesis: str = ''
+
+
+@dataclass(frozen=True)
+class ClosedLoopCase:
+    """A plant, the laws run on it, and the simulated time."""
+
+    name: str
+    description: str
+    plant: PlantConfig
+    laws: tuple[LawRun, ...]
+    duration_s: float
+
+
+@dataclass
+class CaseResult:
+    """The figures of each law of a case, and the runs behind them."""
+
+    case: ClosedLoopCase
+    figures: dict[str, dict[str, float]] = field(default_factory=dict)
+    runs: dict[str, ClosedLoopRun] = field(default_factory=dict)
+
+
+def one_mode_controller_model(cfg: PlantConfig) -> NominalModel:
+    """The controller model of a physical plant: the first mode of the one-mode Galerkin
+    model of the same beam (same setup and submersion), in the W1(L) = -2 convention."""
+    galerkin = build_model(cfg.replace(model='galerkin', modes=1))
+    modal = galerkin.modal_parameters()
+    return one_mode_model_from_modal(float(modal.natural_frequency[0]),
+                                     float(modal.damping_ratio[0]),
+                                     float(modal.input_gain[0]))
+
+
+def _laws(model: NominalModel, entries: Sequence[tuple[str, str, dict, str]]
+          ) -> tuple[LawRun, ...]:
+    return tuple(LawRun(label, ControllerSettings(law=law, model=model, **gains), thesis)
+                 for label, law, gains, thesis in entries)
+
+
+def default_cases() -> dict[str, ClosedLoopCase]:
+    """The study's cases (see the module docstring)."""
+    one_mode_plant = PlantConfig(
+        model='one_mode_2_110', sample_rate_hz=SAMPLE_RATE_HZ, tip_release_m=0.01,
+        tip_noise_std_m=1e-6, noise_seed=3, disturbance_step_v=0.2,
+        disturbance_step_time_s=0.1, disturbance_sine_amplitude_v=0.1,
+        disturbance_sine_frequency_hz=2.0)
+    mismatched = NominalModel(stiffness=MISMATCH * 1532.98, damping=MISMATCH * 1.62,
+                              input_gain=9.64)
+    clean_plant = one_mode_plant.replace(disturbance_step_v=0.0,
+                                         disturbance_sine_amplitude_v=0.0)
+    fd_plant = PlantConfig(model='fd', nodes=10, sample_rate_hz=SAMPLE_RATE_HZ,
+                           tip_release_m=0.01)
+    fd_model = one_mode_controller_model(fd_plant)
+    fd_gains = {'alpha': 5.0, 'beta': 20.0, 'filter_time_constant_s': 0.1,
+                'measurement_lowpass_hz': 15.0}
+    submerged_plant = fd_plant.replace(submerged_length_m=0.24)
+    submerged_model = one_mode_controller_model(submerged_plant)
+    submerged_gains = {'alpha': 2.0, 'beta': 3.0, 'filter_time_constant_s': 0.1,
+                       'measurement_lowpass_hz': 3.0}
+    cases = [
+        ClosedLoopCase(
+            'one_mode', 'one-mode (2.110), k1 and c1 20 % low, disturbance step + sine',
+            one_mode_plant, _laws(mismatched, [
+                ('none', 'none', {}, ''),
+                ('pd', 'pd', CH5_GAINS, ''),
+                ('usde', 'usde', CH5_GAINS, 'settles faster than PD, no overshoot'),
+                ('usde_eso', 'usde_eso', CH5_GAINS, ''),
+                ('usde_rbfnn', 'usde_rbfnn', CH5_GAINS, ''),
+                ('adaptive', 'adaptive', CH6_GAINS, ''),
+            ]), 5.0),
+        ClosedLoopCase(
+            'one_mode_ch6', 'one-mode (2.110), k1 and c1 20 % low, no disturbance (Ch. 6)',
+            clean_plant, _laws(mismatched, [
+                ('none', 'none', {}, ''),
+                ('pd (Ch. 6 gains)', 'pd', CH6_GAINS, ''),
+                ('adaptive', 'adaptive', CH6_GAINS, 'parameters estimated exactly'),
+            ]), 5.0),
+        ClosedLoopCase(
+            'fd10_thesis_gains', 'FD K = 10, one-mode Galerkin model, the thesis gains',
+            fd_plant, _laws(fd_model, [
+                ('pd', 'pd', CH5_GAINS, 'about 5 s'),
+                ('usde', 'usde', CH5_GAINS, ''),
+                ('adaptive', 'adaptive', CH6_GAINS, 'about 2 s'),
+            ]), 5.0),
+        ClosedLoopCase(
+            'fd10', 'FD K = 10, one-mode Galerkin model, gains inside the spillover limit, '
+            '15 Hz low-pass', fd_plant, _laws(fd_model, [
+                ('none', 'none', {}, 'about 15 s'),
+                ('pd', 'pd', fd_gains, 'about 5 s'),
+                ('usde', 'usde', fd_gains, ''),
+                ('adaptive', 'adaptive', dict(fd_gains, filter_time_constant_s=0.03),
+                 'about 2 s'),
+            ]), 15.0),
+    ]
+    for scale, tag in ((1.0 + (1.0 - MISMATCH), 'plus20'), (MISMATCH, 'minus20')):
+        model = NominalModel(stiffness=scale * fd_model.stiffness,
+                             damping=scale * fd_model.damping,
+                             input_gain=fd_model.input_gain)
+        cases.append(ClosedLoopCase(
+            f'fd10_model_{tag}', f'fd10 with the controller k1 and c1 {100 * (scale - 1):+.0f} %',
+            fd_plant, _laws(model, [
+                ('pd', 'pd', fd_gains, ''),
+                ('usde', 'usde', fd_gains, ''),
+                ('adaptive', 'adaptive', dict(fd_gains, filter_time_constant_s=0.03), ''),
+            ]), 15.0))
+    cases += [
+        ClosedLoopCase(
+            'submerged', 'FD K = 10 submerged 0.24 m, its one-mode Galerkin model, 3 Hz '
+            'low-pass', submerged_plant, _laws(submerged_model, [
+                ('none', 'none', {}, ''),
+                ('pd', 'pd', submerged_gains, ''),
+                ('usde', 'usde', submerged_gains, 'vibration reduced, output saturates'),
+            ]), 20.0),
+    ]
+    return {case.name: case for case in cases}
+
+
+def run_case(case: ClosedLoopCase, quiet: bool = False) -> CaseResult:
+    """Every law of ``case`` from the release; figures on the true (noise-free) tip."""
+    result = CaseResult(case)
+    samples = int(round(case.duration_s * case.plant.sample_rate_hz))
+    for law in case.laws:
+        started = time.perf_counter()
+
+        def progress(done: int, total: int, label: str = law.label) -> None:
+            if not quiet:
+                sys.stderr.write(f'\r  {case.name} / {label}: {done}/{total} samples')
+                sys.stderr.flush()
+
+        run = simulate_closed_loop(
+            PlantSimulation(case.plant),
+            VibrationController(1.0 / case.plant.sample_rate_hz, law.settings), samples,
+            progress=progress)
+        if not quiet:
+            sys.stderr.write(f' ({time.perf_counter() - started:.1f} s)\n')
+        figures = summarise_closed_loop(run.time_s, run.tip_true_m, run.command_v)
+        limits = law.settings.limits
+        figures['within_limits'] = float(
+            bool((run.command_v >= limits.voltage_min_v).all()
+                 and (run.command_v <= limits.voltage_max_v).all()))
+        figures['saturated_fraction'] = float(run.saturated.mean())
+        figures['final_parameters'] = [float(v) for v in run.parameters[-1]]  # type: ignore
+        result.figures[law.label] = figures
+        result.runs[law.label] = run
+    return result
+
+
+def format_table(results: Sequence[CaseResult]) -> str:
+    """A markdown table of every case and law."""
+    lines = ['| case | law | settling 2 % [s] | overshoot [%] | peak abs(u) [V] | '
+             'energy [V^2 s] | RMS tip [mm] | saturated [%] | thesis |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for result in results:
+        for label, figures in result.figures.items():
+            settle = figures['settling_time_s']
+            settle_text = ('not settled' if math.isinf(settle) else f'{settle:.3f}')
+            thesis = next(law.thesis for law in result.case.laws if law.label == label)
+            lines.append(
+                f'| {result.case.name} | {label} | {settle_text} | '
+                f"{100 * figures['overshoot']:.1f} | {figures['peak_command_v']:.1f} | "
+                f"{figures['control_energy_v2s']:.3g} | {1e3 * figures['rms_tip_m']:.3f} | "
+                f"{100 * figures['saturated_fraction']:.1f} | {thesis} |")
+    return '\n'.join(lines)
+
+
+def speed_ratios(result: CaseResult, reference: str, labels: Sequence[str]
+                 ) -> dict[str, float]:
+    """settling(reference) / settling(label): how many times faster each law settles."""
+    base = result.figures[reference]['settling_time_s']
+    ratios = {}
+    for label in labels:
+        settle = result.figures[label]['settling_time_s']
+        ratios[label] = (math.inf if settle == 0.0 else base / settle) if math.isfinite(
+            settle) else 0.0
+    return ratios
+
+
+def plot_results(results: Sequence[CaseResult], path: Path) -> Path:
+    """Tip displacement and command of every law, one row per case."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(results), 2, figsize=(12, 3.0 * len(results)),
+                             squeeze=False)
+    for row, result in enumerate(results):
+        for label, run in result.runs.items():
+            axes[row][0].plot(run.time_s, 1e3 * run.tip_true_m, lw=0.8, label=label)
+            axes[row][1].plot(run.time_s, run.command_v, lw=0.8, label=label)
+        axes[row][0].set_ylabel(f'{result.case.name}\ntip [mm]')
+        axes[row][1].set_ylabel('command [V]')
+        axes[row][0].set_ylim(-15, 15)
+        axes[row][0].legend(fontsize=7, loc='upper right')
+        for ax in axes[row]:
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel('t [s]')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study and print the table (and the controller models with --models)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    cases = default_cases()
+    parser.add_argument('--cases', nargs='+', choices=list(cases), default=list(cases))
+    parser.add_argument('--output', type=Path, default=None,
+                        help='folder for closed_loop.png and closed_loop.json')
+    parser.add_argument('--models', action='store_true',
+                        help="print each case's controller model and stop")
+    parser.add_argument('--quiet', action='store_true')
+    args = parser.parse_args(argv)
+    if args.models:
+        for name in args.cases:
+            model = cases[name].laws[0].settings.model
+            print(f'{name}: k1 = {model.stiffness:.6g} 1/s^2, c1 = {model.damping:.6g} 1/s, '
+                  f'b1 = {model.input_gain:.6g} m/(s^2 V)')
+        return 0
+    results = [run_case(cases[name], quiet=args.quiet) for name in args.cases]
+    print(format_table(results))
+    for result in results:
+        if result.case.name in ('fd10', 'one_mode_ch6') and 'none' in result.figures:
+            others = [label for label in result.figures if label != 'none']
+            ratios = speed_ratios(result, 'none', others)
+            print(f'{result.case.name}: settling speed-up over no control: ' + ', '.join(
+                f'{label} {ratio:.2f}x' for label, ratio in ratios.items()))
+        if result.case.name == 'fd10':
+            ratios = speed_ratios(result, 'pd', ['usde', 'adaptive'])
+            print('fd10: settling speed-up over pd: ' + ', '.join(
+                f'{label} {ratio:.2f}x' for label, ratio in ratios.items()))
+    if args.output is not None:
+        args.output.mkdir(parents=True, exist_ok=True)
+        plot = plot_results(results, args.output / 'closed_loop.png')
+        (args.output / 'closed_loop.json').write_text(json.dumps(
+            {r.case.name: r.figures for r in results}, indent=2, default=str))
+        print(f'plot: {plot}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""Closed-loop acceptance: every law from a 0.01 m release on the thesis's plants.
+
+Runs :mod:`beam_bringup.closed_loop_study` (offline, the code the controller node runs) and
+prints its table: settling time (2 %), overshoot, peak |u|, control energy and RMS tip of
+each run, with the thesis's figures beside them.
+"""
+
+from __future__ import annotations
+
+import math
+
+from beam_bringup.closed_loop_study import (
+    default_cases,
+    format_table,
+    run_case,
+    speed_ratios,
+)
+import pytest
+
+
+@pytest.fixture(scope='module')
+def results() -> dict:
+    cases = default_cases()
+    done = {name: run_case(case, quiet=True) for name, case in cases.items()}
+    print('\n' + format_table(list(done.values())))
+    return done
+
+
+def test_no_run_ever_leaves_the_voltage_limits(results: dict) -> None:
+    for result in results.values():
+        for label, figures in result.figures.items():
+            assert figures['within_limits'] == 1.0, (result.case.name, label)
+            limits = next(law.settings.limits for law in result.case.laws if law.label == label)
+            run = result.runs[label]
+            assert run.command_v.max() <= limits.voltage_max_v
+            assert run.command_v.min() >= limits.voltage_min_v
+
+
+def test_fd10_pd_settles_at_least_twice_as_fast_as_no_control(results: dict) -> None:
+    fd = results['fd10']
+    ratio = speed_ratios(fd, 'none', ['pd'])['pd']
+    print(f"\nfd10: free {fd.figures['none']['settling_time_s']:.2f} s (thesis about 15 s), "
+          f"pd {fd.figures['pd']['settling_time_s']:.2f} s (thesis about 5 s): {ratio:.1f}x")
+    assert ratio >= 2.0
+
+
+def test_fd10_usde_and_adaptive_against_pd_reported(results: dict) -> None:
+    """Reported, not asserted: on this plant USDE and adaptive do not settle 2x faster than
+    PD (the issue's target); the README explains why (same closed-loop poles, spillover-
+    limited gains). What is asserted: both are stable and settle well inside the run."""
+    fd = results['fd10']
+    ratios = speed_ratios(fd, 'pd', ['usde', 'adaptive'])
+    print(f"\nfd10 speed-up over pd: usde {ratios['usde']:.2f}x, adaptive "
+          f"{ratios['adaptive']:.2f}x (target 2x; thesis about 2.5x for adaptive)")
+    for label in ('usde', 'adaptive'):
+        assert fd.figures[label]['settling_time_s'] < 2.0
+
+
+def test_fd10_thesis_gains_are_unstable_on_the_twenty_state_beam(results: dict) -> None:
+    """The spillover finding: with the thesis's gains every model-based law drives mode 2
+    of the FD beam unstable and ends up saturated most of the time."""
+    for label, figures in results['fd10_thesis_gains'].figures.items():
+        assert math.isinf(figures['settling_time_s']), label
+        assert figures['saturated_fraction'] > 0.5, label
+
+
+def test_one_mode_usde_rejects_the_disturbance_pd_does_not(results: dict) -> None:
+    one = results['one_mode']
+    assert one.figures['usde']['settling_time_s'] < 0.3
+    assert one.figures['usde_eso']['settling_time_s'] < 0.5
+    assert math.isinf(one.figures['pd']['settling_time_s'])
+    assert one.figures['usde']['rms_tip_m'] < 0.5 * one.figures['pd']['rms_tip_m']
+
+
+def test_one_mode_ch6_adaptive_learns_the_plant(results: dict) -> None:
+    ch6 = results['one_mode_ch6']
+    stiffness, damping = ch6.figures['adaptive']['final_parameters']
+    print(f'\nCh. 6 adaptive: Theta_hat = ({stiffness:.2f}, {damping:.3f}) against '
+          '(1532.98, 1.62), started 20 % low')
+    assert abs(stiffness / 1532.98 - 1) < 0.05
+    assert ch6.figures['adaptive']['settling_time_s'] <= ch6.figures['pd (Ch. 6 gains)'][
+        'settling_time_s']
+
+
+def test_submerged_usde_run_is_stable_within_the_limits(results: dict) -> None:
+    sub = results['submerged']
+    usde = sub.figures['usde']
+    print(f"\nsubmerged 0.24 m: free {sub.figures['none']['settling_time_s']:.1f} s, usde "
+          f"{usde['settling_time_s']:.2f} s, peak |u| {usde['peak_command_v']:.1f} V")
+    assert usde['settling_time_s'] < 5.0
+    assert usde['within_limits'] == 1.0

@@ -1,0 +1,71 @@
+"""Closed loop through the graph: plant and controller as processes, recorded, replayed.
+
+The runner starts the ``closed_loop_one_mode`` scenario (plant in lockstep, the controller
+node in its own process) and records it to MCAP. The recorded trajectory must equal the
+offline loop :func:`beam_control.closed_loop.simulate_closed_loop` on the same settings:
+the messages carry float64, so the processes change nothing.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+from beam_bringup.analysis import load_run
+from beam_bringup.run import find_scenario, load_scenario
+from beam_control.closed_loop import simulate_closed_loop
+from beam_control.controller_node import PARAMETERS, settings_from_parameters
+from beam_control.controllers import VibrationController
+from beam_msgs_py import contracts
+from beam_plant.plant import PlantConfig, PlantSimulation
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+pytestmark = pytest.mark.graph
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize('law', ['usde', 'adaptive'])
+def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) -> None:
+    out = tmp_path / f'cl-{law}'
+    duration_s = 1.5
+    overrides = [f'plant.duration_s={duration_s}', f'controller.law={law}']
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', 'closed_loop_one_mode', '--output',
+         str(out), '--quiet', *sum((['--set', o] for o in overrides), [])],
+        capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
+    print(result.stdout[-2500:])
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['exit_codes'] == {'plant': 0, 'controller': 0}
+    assert summary['unanswered_samples'] == 0
+
+    scenario = load_scenario(find_scenario('closed_loop_one_mode'), overrides)
+    plant_params = dict(scenario['processes']['plant']['parameters'])
+    for key in ('mode', 'duration_s', 'min_measurement_subscribers'):
+        plant_params.pop(key, None)
+    cfg = PlantConfig(**plant_params)
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    values.update(scenario['processes']['controller']['parameters'])
+    controller = VibrationController(1.0 / cfg.sample_rate_hz, settings_from_parameters(values))
+    samples = int(round(duration_s * cfg.sample_rate_hz)) + 1
+    reference = simulate_closed_loop(PlantSimulation(cfg), controller, samples)
+
+    run = load_run(out)
+    truth = run.series[contracts.TRUE_OUTPUT.name]
+    commands = run.series[contracts.COMMAND.name]
+    answered = commands.stamps_ns <= truth.stamps_ns[-1]
+    assert_allclose(truth.stamps_ns, reference.stamp_ns, rtol=0, atol=0)
+    assert_allclose(commands.stamps_ns[answered], reference.stamp_ns, rtol=0, atol=0)
+    difference = np.max(np.abs(truth.values[:, 0] - reference.tip_true_m))
+    print(f'{law}: recorded vs offline tip, max difference {difference:.3e} m over '
+          f'{samples} samples; settling {summary["control_settling_time_s"]:.3f} s, '
+          f'peak |u| {summary["control_peak_command_v"]:.2f} V')
+    assert_allclose(truth.values[:, 0], reference.tip_true_m, rtol=0, atol=1e-12)
+    assert_allclose(commands.values[answered, 0], reference.command_v, rtol=0, atol=1e-12)
+    limits = controller.settings.limits
+    assert np.all(commands.values[:, 0] >= limits.voltage_min_v)
+    assert np.all(commands.values[:, 0] <= limits.voltage_max_v)
