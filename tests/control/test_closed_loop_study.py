@@ -89,3 +89,25 @@ def test_submerged_usde_run_is_stable_within_the_limits(results: dict) -> None:
           f"{usde['settling_time_s']:.2f} s, peak |u| {usde['peak_command_v']:.1f} V")
     assert usde['settling_time_s'] < 5.0
     assert usde['within_limits'] == 1.0
+
+
+def test_spillover_spectral_radius_explains_the_fd10_runs() -> None:
+    """The linear sampled loop (exact plant, Euler velocity, low-pass) is unstable at the
+    thesis gains and stable at the fd10 gains, as the simulations find."""
+    from beam_bringup.closed_loop_study import pd_loop_spectral_radius
+
+    case = default_cases()['fd10']
+    pd = next(law.settings for law in case.laws if law.label == 'pd')
+    thesis = pd.replace(alpha=20.0, beta=100.0, measurement_lowpass_hz=0.0)
+    no_filter = pd.replace(measurement_lowpass_hz=0.0)
+    radii = {name: pd_loop_spectral_radius(case.plant, settings) for name, settings in (
+        ('thesis gains', thesis), ('fd10 gains', pd), ('fd10 gains, no low-pass', no_filter))}
+    print('\n' + ', '.join(f'{name}: {radius:.6f}' for name, radius in radii.items()))
+    assert radii['thesis gains'] > 1.1
+    assert radii['fd10 gains'] < 0.995
+    assert radii['fd10 gains, no low-pass'] > 1.0
+    # the analysis agrees with the nonlinear (clipped) run: the slowest decay rate predicts
+    # the 2 % settling time within a factor of two
+    decay = -math.log(radii['fd10 gains']) * case.plant.sample_rate_hz
+    settled = run_case(case, quiet=True).figures['pd']['settling_time_s']
+    assert 0.5 < settled * decay / math.log(50.0) < 2.0

@@ -245,6 +245,81 @@ def speed_ratios(result: CaseResult, reference: str, labels: Sequence[str]
     return ratios
 
 
+def pd_loop_spectral_radius(plant: PlantConfig, settings: ControllerSettings) -> float:
+    """Spectral radius of the sampled loop of ``plant`` under the 'pd' law, no limits.
+
+    The loop is linear without saturation: the plant's exact ZOH discretisation at its
+    sample period, the measurement low-pass of ``settings`` (if any), the backward-difference
+    velocity of x1 = y / W1 and u_k = ((k1 - beta alpha) x1 + (c1 - beta - alpha) x2) / b1.
+    Its closed-loop map is built column by column from one step of that recursion; the loop
+    is stable iff the radius is below 1, and -ln(radius) f_s is the slowest decay rate.
+    """
+    import numpy as np
+    from scipy.linalg import expm
+    from scipy.signal import butter
+
+    if settings.law != 'pd' or settings.velocity_source != 'euler':
+        raise ValueError('the spectral radius is computed for the pd law with euler velocity')
+    model = build_model(plant)
+    h = plant.sample_period_s
+    n = model.a.shape[0]
+    block = np.zeros((n + 1, n + 1))
+    block[:n, :n] = model.a
+    block[:n, n:] = model.b
+    transition = expm(block * h)
+    a_d, b_d = transition[:n, :n], transition[:n, n]
+    tip = model.c[0]
+    k1, c1, b1 = (settings.model.stiffness, settings.model.damping,
+                  settings.model.input_gain)
+    gain_x1 = (k1 - settings.beta * settings.alpha) / b1
+    gain_x2 = (c1 - settings.beta - settings.alpha) / b1
+    shape = settings.tip_mode_shape
+    lowpass = None
+    if settings.measurement_lowpass_hz > 0.0:
+        num, den = butter(2, settings.measurement_lowpass_hz, fs=1.0 / h)
+        lowpass = (num / den[0], den / den[0])
+
+    def step(state: 'np.ndarray') -> 'np.ndarray':
+        x, s1, s2, x1_prev = state[:n], state[n], state[n + 1], state[n + 2]
+        y = tip @ x
+        if lowpass is None:
+            filtered, s1_next, s2_next = y, 0.0, 0.0
+        else:
+            (b0, bb1, bb2), (_, a1, a2) = lowpass
+            filtered = b0 * y + s1
+            s1_next = bb1 * y - a1 * filtered + s2
+            s2_next = bb2 * y - a2 * filtered
+        x1 = filtered / shape
+        x2 = (x1 - x1_prev) / h
+        u = gain_x1 * x1 + gain_x2 * x2
+        return np.concatenate([a_d @ x + b_d * u, [s1_next, s2_next, x1]])
+
+    size = n + 3
+    loop = np.column_stack([step(column) for column in np.eye(size)])
+    return float(np.max(np.abs(np.linalg.eigvals(loop))))
+
+
+def spillover_table(plant: PlantConfig, model: NominalModel,
+                    gains: Sequence[tuple[float, float]], lowpass_hz: Sequence[float]
+                    ) -> str:
+    """Markdown table of the pd loop's spectral radius over (alpha, beta) and low-pass."""
+    lines = ['| alpha [1/s] | beta [1/s] | low-pass [Hz] | spectral radius | slowest decay '
+             '[1/s] |', '|---|---|---|---|---|']
+    for alpha, beta in gains:
+        for cutoff in lowpass_hz:
+            settings = ControllerSettings(law='pd', model=model, alpha=alpha, beta=beta,
+                                          measurement_lowpass_hz=cutoff)
+            radius = pd_loop_spectral_radius(plant, settings)
+            decay = -math.log(radius) * plant.sample_rate_hz
+            verdict = f'{decay:.2f}' if radius < 1.0 else 'unstable'
+            lines.append(f'| {alpha:g} | {beta:g} | {cutoff:g} | {radius:.6f} | {verdict} |')
+    return '\n'.join(lines)
+
+
+SPILLOVER_GAINS = ((20.0, 100.0), (120.0, 20.0), (2.0, 5.0), (3.0, 7.0), (5.0, 20.0))
+SPILLOVER_LOWPASS_HZ = (0.0, 15.0)
+
+
 def plot_results(results: Sequence[CaseResult], path: Path) -> Path:
     """Tip displacement and command of every law, one row per case."""
     import matplotlib
@@ -280,8 +355,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='folder for closed_loop.png and closed_loop.json')
     parser.add_argument('--models', action='store_true',
                         help="print each case's controller model and stop")
+    parser.add_argument('--spillover', action='store_true',
+                        help="print the pd loop's spectral radius on the FD K = 10 beam and "
+                        'stop')
     parser.add_argument('--quiet', action='store_true')
     args = parser.parse_args(argv)
+    if args.spillover:
+        case = cases['fd10']
+        print(spillover_table(case.plant, case.laws[0].settings.model, SPILLOVER_GAINS,
+                              SPILLOVER_LOWPASS_HZ))
+        return 0
     if args.models:
         for name in args.cases:
             model = cases[name].laws[0].settings.model
