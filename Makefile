@@ -62,11 +62,15 @@ test: lint
 test-all: lint
 	$(PYTEST) tests
 
-# The plant scenario, then the Ch. 3 and Table 4.1 estimation runs through the graph.
+# The plant scenario, the Ch. 3 and Table 4.1 estimation runs, two closed loops through the
+# graph, then the offline closed-loop study (table and plot in bags/closed_loop_study).
 demo: $(STAMP)
 	$(PY) -m beam_bringup.run plant_demo
 	$(PY) -m beam_bringup.run ch3_estimation
 	$(PY) -m beam_bringup.run table41_estimation
+	$(PY) -m beam_bringup.run closed_loop_one_mode
+	$(PY) -m beam_bringup.run submerged_usde
+	$(PY) -m beam_bringup.closed_loop_study --output bags/closed_loop_study
 
 bench: $(STAMP)
 	@shopt -s nullglob; scripts=(bench/bench_*.py); \

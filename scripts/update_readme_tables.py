@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from beam_control import controller_node
 from beam_estimation import (
     differentiator_node,
     multi_mode_node,
@@ -30,6 +31,7 @@ SECTIONS = {
     'multi-mode-parameters': lambda: markdown_parameter_table(multi_mode_node.PARAMETERS),
     'unknown-dynamics-parameters': lambda: markdown_parameter_table(
         unknown_dynamics_node.PARAMETERS),
+    'controller-parameters': controller_node.parameter_table,
 }
 
 
