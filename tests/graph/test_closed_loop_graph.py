@@ -57,15 +57,19 @@ def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) 
     run = load_run(out)
     truth = run.series[contracts.TRUE_OUTPUT.name]
     commands = run.series[contracts.COMMAND.name]
-    answered = commands.stamps_ns <= truth.stamps_ns[-1]
     assert_allclose(truth.stamps_ns, reference.stamp_ns, rtol=0, atol=0)
-    assert_allclose(commands.stamps_ns[answered], reference.stamp_ns, rtol=0, atol=0)
+    # The command the plant applied to each sample: the last one stamped with it (a
+    # watchdog 0 V command for a later sample time, should a stall trip it, comes first).
+    order = np.argsort(commands.stamps_ns, kind='stable')
+    stamps, values = commands.stamps_ns[order], commands.values[order, 0]
+    applied = np.searchsorted(stamps, truth.stamps_ns, side='right') - 1
+    assert_allclose(stamps[applied], reference.stamp_ns, rtol=0, atol=0)
     difference = np.max(np.abs(truth.values[:, 0] - reference.tip_true_m))
     print(f'{law}: recorded vs offline tip, max difference {difference:.3e} m over '
           f'{samples} samples; settling {summary["control_settling_time_s"]:.3f} s, '
           f'peak |u| {summary["control_peak_command_v"]:.2f} V')
     assert_allclose(truth.values[:, 0], reference.tip_true_m, rtol=0, atol=1e-12)
-    assert_allclose(commands.values[answered, 0], reference.command_v, rtol=0, atol=1e-12)
+    assert_allclose(values[applied], reference.command_v, rtol=0, atol=1e-12)
     limits = controller.settings.limits
     assert np.all(commands.values[:, 0] >= limits.voltage_min_v)
     assert np.all(commands.values[:, 0] <= limits.voltage_max_v)

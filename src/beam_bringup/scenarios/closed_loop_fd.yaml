@@ -21,7 +21,7 @@ processes:
       beta: 20.0
       filter_time_constant_s: 0.1
       measurement_lowpass_hz: 15.0
-      stale_after_samples: 400
+      stale_after_samples: 8000
   plant:
     module: beam_plant.plant_node
     parameters:

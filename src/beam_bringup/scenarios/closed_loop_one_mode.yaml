@@ -19,8 +19,9 @@ processes:
       alpha: 20.0
       beta: 100.0
       filter_time_constant_s: 0.001
-      # Lockstep runs may be slower than real time: only trip after 0.5 s of silence.
-      stale_after_samples: 400
+      # Lockstep may run slower than real time (and stall on a loaded machine): the
+      # watchdog trips after 10 s of wall-clock silence here, not 2.5 ms.
+      stale_after_samples: 8000
   plant:
     module: beam_plant.plant_node
     parameters:

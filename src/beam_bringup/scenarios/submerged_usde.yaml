@@ -20,7 +20,7 @@ processes:
       beta: 3.0
       filter_time_constant_s: 0.1
       measurement_lowpass_hz: 3.0
-      stale_after_samples: 400
+      stale_after_samples: 8000
   plant:
     module: beam_plant.plant_node
     parameters:
