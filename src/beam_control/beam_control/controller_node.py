@@ -118,7 +118,7 @@ PARAMETERS: ParameterSpecs = {
         'Largest command change per second, 0 = no limit [V/s]', 0.0, 1e9)),
     'stale_after_samples': (2, int_descriptor(
         'Watchdog: wall time without a valid sample, in sample periods, after which the '
-        'command is 0 V [-]', 1, 10_000_000)),
+        'command is 0 V [-]', 1, 10_000_000, read_only=True)),
     'diagnostics_period_s': (1.0, float_descriptor(
         'Sample time between diagnostics messages [s]', 1e-3, 1e6)),
 }
