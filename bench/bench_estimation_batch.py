@@ -2,12 +2,18 @@
 
 The samples come from the io_4_25 preset driven by a 7 Hz square wave (exact ZOH). Each
 estimator is built as its node builds it (node parameter defaults) and run with batch().
-Target: all of them together in <= 3 s (>= 20x real time). Prints only.
+Target: all of them together in <= 3 s (>= 20x real time). The three multi-mode laws are
+timed each on its own (a node per law) and side by side (one node with
+``method:=adaptive,gradient,ls``, which computes the filters, P, Q and lambda_min(P) once
+for the three); the total is given both ways. ``--repeats N`` reports the median of N runs
+of each case. Prints only.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
+import statistics
 import time
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -23,6 +29,8 @@ import numpy as np  # noqa: E402
 
 RATE_HZ = 1000.0
 SECONDS = 60.0
+LAWS = ('adaptive', 'gradient', 'ls')
+SIDE_BY_SIDE = ','.join(LAWS)
 
 
 def defaults(parameters: dict) -> dict:
@@ -30,7 +38,11 @@ def defaults(parameters: dict) -> dict:
     return values
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='runs of each case; the median is printed (default 1)')
+    args = parser.parse_args(argv)
     samples = int(SECONDS * RATE_HZ)
     sim = PlantSimulation(PlantConfig(model='io_4_25', sample_rate_hz=RATE_HZ))
     k = np.arange(samples)
@@ -47,22 +59,30 @@ def main() -> int:
         values = dict(defaults(unknown_dynamics_node.PARAMETERS), method=method)
         cases.append((f'unknown_dynamics {method}', lambda v=values: (
             unknown_dynamics_node.make_unknown_dynamics_chain(dt, v).batch(y, u))))
-    for method in ('adaptive', 'gradient', 'ls'):
+    for method in LAWS + (SIDE_BY_SIDE,):
         values = dict(defaults(multi_mode_node.PARAMETERS), method=method)
         cases.append((f'multi_mode {method}', lambda v=values: (
             multi_mode_node.make_multi_mode(dt, v).batch(y, u))))
-    print(f'batch() over {SECONDS:g} s of {RATE_HZ:g} Hz samples ({samples} samples)')
-    print(f'{"estimator":<26} {"time [s]":>9} {"x real time":>12}')
-    total = 0.0
+    print(f'batch() over {SECONDS:g} s of {RATE_HZ:g} Hz samples ({samples} samples)'
+          + (f', median of {args.repeats} runs' if args.repeats > 1 else ''))
+    print(f'{"estimator":<34} {"time [s]":>9} {"x real time":>12}')
+    times = {}
     for name, run in cases:
-        start = time.perf_counter()
-        out = run()
-        elapsed = time.perf_counter() - start
-        total += elapsed
+        elapsed = []
+        for _ in range(max(1, args.repeats)):
+            start = time.perf_counter()
+            out = run()
+            elapsed.append(time.perf_counter() - start)
+        times[name] = statistics.median(elapsed)
         bad = int(np.sum(~np.isfinite(out)))
         note = f'   ({bad} non-finite outputs!)' if bad else ''
-        print(f'{name:<26} {elapsed:>9.3f} {SECONDS / elapsed:>12.0f}{note}')
-    print(f'{"all together":<26} {total:>9.3f} {SECONDS / total:>12.0f}   (target <= 3 s)')
+        print(f'{name:<34} {times[name]:>9.3f} {SECONDS / times[name]:>12.0f}{note}')
+    others = sum(t for name, t in times.items() if not name.startswith('multi_mode'))
+    together = others + times[f'multi_mode {SIDE_BY_SIDE}']
+    apart = others + sum(times[f'multi_mode {law}'] for law in LAWS)
+    print(f'{"all together, laws side by side":<34} {together:>9.3f} {SECONDS / together:>12.0f}'
+          '   (target <= 3 s)')
+    print(f'{"all together, a node per law":<34} {apart:>9.3f} {SECONDS / apart:>12.0f}')
     return 0
 
 

@@ -4,12 +4,16 @@ Each node is built in-process and its ``on_measurement`` callback is called dire
 prepared messages of a 7 Hz square-wave run of the one-mode plant, so the figure is the
 whole callback: decode, admission, the algorithm, encode and publish (no subscriber). The
 target is <= 50 us per sample for each node, so that all of them fit in the 1250 us of an
-800 Hz loop. Prints only.
+800 Hz loop. The multi-mode laws are also timed with ``modal_every_n_samples`` = 4 (the
+extraction at every fourth sample). ``--repeats N`` builds each node N times and prints the
+median. Prints only.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
+import statistics
 import time
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -45,6 +49,10 @@ def node_factories() -> list[tuple[str, object, list[Parameter]]]:
     for method in ('adaptive', 'gradient', 'ls', 'adaptive,gradient,ls'):
         cases.append((f'multi_mode {method}', MultiModeEstimatorNode,
                       [Parameter('method', value=method)]))
+    for method in ('adaptive', 'ls'):
+        cases.append((f'multi_mode {method}, modal every 4', MultiModeEstimatorNode,
+                      [Parameter('method', value=method),
+                       Parameter('modal_every_n_samples', value=4)]))
     return cases
 
 
@@ -57,22 +65,32 @@ def messages() -> list[object]:
             for i, row in enumerate(measured)]
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='passes over the messages, each with a new node; the median is '
+                             'printed (default 1)')
+    args = parser.parse_args(argv)
     msgs = messages()
     context = Context()
     rclpy.init(context=context)
-    print(f'Estimator node callbacks, {SAMPLES} samples each (target <= 50 us/sample)')
-    print(f'{"node":<34} {"us/sample":>10} {"published":>10}')
+    print(f'Estimator node callbacks, {SAMPLES} samples each (target <= 50 us/sample)'
+          + (f', median of {args.repeats} passes' if args.repeats > 1 else ''))
+    print(f'{"node":<38} {"us/sample":>10} {"published":>10}')
     try:
         for name, factory, params in node_factories():
-            node = factory(context=context, parameter_overrides=params)  # type: ignore
-            callback = node.on_measurement
-            start = time.perf_counter()
-            for msg in msgs:
-                callback(msg)
-            cost = (time.perf_counter() - start) / SAMPLES
-            print(f'{name:<34} {cost * 1e6:>10.1f} {node.counters["published"]:>10}')
-            node.destroy_node()
+            costs = []
+            for _ in range(max(1, args.repeats)):
+                node = factory(context=context, parameter_overrides=params)  # type: ignore
+                callback = node.on_measurement
+                start = time.perf_counter()
+                for msg in msgs:
+                    callback(msg)
+                costs.append((time.perf_counter() - start) / SAMPLES)
+                published = node.counters['published']
+                node.destroy_node()
+            cost = statistics.median(costs)
+            print(f'{name:<38} {cost * 1e6:>10.1f} {published:>10}')
     finally:
         rclpy.try_shutdown(context=context)
     return 0

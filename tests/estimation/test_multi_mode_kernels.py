@@ -188,3 +188,43 @@ def test_pickled_estimator_continues_identically() -> None:
     stepped(estimator, y[:200], u[:200])
     copy = pickle.loads(pickle.dumps(estimator))
     assert_array_equal(stepped(copy, y[200:], u[200:]), stepped(estimator, y[200:], u[200:]))
+
+
+def test_side_by_side_batch_shares_only_what_is_equal(monkeypatch: pytest.MonkeyPatch) -> None:
+    """batch_side_by_side (what SideBySide.batch runs) gives each estimator's own batch bit
+    for bit: laws that share settings and state share the filters, P, Q and lambda_min(P);
+    one with another forgetting rate, and one whose state was advanced before, compute their
+    own. Refused samples inside the run, and a run in pieces."""
+    y, u = square_wave_run(1.2)
+    y[300], u[640] = np.nan, np.inf
+
+    def make() -> list[MultiModeEstimator]:
+        made = [MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method=method) for method in METHODS]
+        made.append(MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method='ls', settings=(
+            EstimatorSettings(freeze_threshold=1e-24))))
+        made.append(MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, settings=(
+            EstimatorSettings(forgetting_rate_per_s=0.02))))
+        ahead = MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method='gradient')
+        ahead.batch(y[:50], u[:50])
+        made.append(ahead)
+        return made
+
+    edges = [0, 1, 9, 250, 700, y.size]
+    alone = make()
+    separate = [np.concatenate([estimator.batch(y[a:b], u[a:b])
+                                for a, b in zip(edges, edges[1:])]) for estimator in alone]
+    together = make()
+    passes = []
+    regression_pass = MultiModeEstimator._regression_pass
+    monkeypatch.setattr(MultiModeEstimator, '_regression_pass', lambda self, *args: (
+        passes.append(self.method) or regression_pass(self, *args)))
+    pieces = [multi_mode.batch_side_by_side(together, y[a:b], u[a:b])
+              for a, b in zip(edges, edges[1:])]
+    # Six runs of finite samples (the pieces, split at the two refused samples), each with
+    # one pass for the four equal estimators and one for each of the other two; the one
+    # ahead has one more (its first piece). Alone: 37.
+    assert len(passes) == 3 * 6 + 1
+    for index, expected in enumerate(separate):
+        assert_array_equal(np.concatenate([piece[index] for piece in pieces]), expected)
+    assert all(estimator._shared is None for estimator in together)
+    assert [e.rejected_updates for e in together] == [e.rejected_updates for e in alone]

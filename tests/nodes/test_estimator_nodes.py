@@ -7,10 +7,16 @@ from typing import Any, Callable
 
 from beam_estimation.differentiator_node import DifferentiatorNode, make_differentiator
 from beam_estimation.differentiator_node import PARAMETERS as DIFF_PARAMETERS
+from beam_estimation.estimator_node import all_finite
 from beam_estimation.multi_mode_node import make_multi_mode, MultiModeEstimatorNode
 from beam_estimation.multi_mode_node import PARAMETERS as MM_PARAMETERS
 from beam_estimation.one_mode_node import make_chain, OneModeEstimatorNode
 from beam_estimation.one_mode_node import PARAMETERS as ONE_MODE_PARAMETERS
+from beam_estimation.serialized_writer import (
+    joint_state_writer,
+    MessageJointStateWriter,
+    SerializedJointStateWriter,
+)
 from beam_estimation.unknown_dynamics_node import (
     make_unknown_dynamics_chain,
     UnknownDynamicsEstimatorNode,
@@ -25,6 +31,8 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 
 RATE_HZ = 800.0
 SAMPLES = 1200
@@ -270,4 +278,161 @@ def test_runtime_gain_change_validated(ros_context: object) -> None:
         good = node.set_parameters([Parameter('gamma_theta2', value=1e7)])[0]
         assert good.successful
     finally:
+        node.destroy_node()
+
+
+def test_runtime_max_gap_samples_reaches_the_gate(ros_context: object) -> None:
+    node = DifferentiatorNode(context=ros_context)
+    try:
+        assert node.gate.max_gap_samples == 10
+        assert node.set_parameters([Parameter('max_gap_samples', value=3)])[0].successful
+        assert node.gate.max_gap_samples == 3
+    finally:
+        node.destroy_node()
+
+
+def test_measurement_with_other_channels_is_rejected(ros_context: object) -> None:
+    node = DifferentiatorNode(context=ros_context)
+    try:
+        msg = contracts.MEASUREMENT.encode(0, [0.0, 0.0, 0.0])
+        msg.name = ['tip_displacement_m', 'strain', 'voltage']
+        node.on_measurement(msg)
+        msg = contracts.MEASUREMENT.encode(0, [0.0, 0.0, 0.0])
+        msg.position = [0.0, 0.0]
+        node.on_measurement(msg)
+        msg = contracts.MEASUREMENT.encode(0, [0.0, float('nan'), 0.0])  # strain too
+        node.on_measurement(msg)
+        assert node.gate.counts['non_finite'] == 3 and node.gate.counts['accepted'] == 0
+    finally:
+        node.destroy_node()
+
+
+def test_all_finite_sees_through_an_overflowing_sum() -> None:
+    assert all_finite(np.array([1e308, 1e308, -1.0]))
+    assert not all_finite(np.array([1e308, np.inf, -1.0]))
+    assert not all_finite((np.zeros(3), float('nan')))
+    assert all_finite((np.zeros((2, 2)), 1.0, {'a': np.ones(2)}))
+
+
+@pytest.mark.parametrize('layout', [(['a/mode1', 'a/mode2'], 2, 2), (['x1', 'x2', 'x3'], 0, 0),
+                                    (['only'], 1, 0), ([], 0, 0)])
+def test_serialized_writer_gives_the_message_of_an_object(layout: tuple) -> None:
+    names, velocity_count, effort_count = layout
+    writer = SerializedJointStateWriter(contracts.MULTI_MODE_MODAL, names, velocity_count,
+                                        effort_count)
+    reference = contracts.MULTI_MODE_MODAL.writer(names)
+    rng = np.random.default_rng(5)
+    for stamp_ns in (0, 1_250_000, 1_999_999_999, 12_345_678_901_234):
+        values = rng.standard_normal(len(names)) * 1e3
+        velocity = rng.standard_normal(velocity_count).tolist()
+        effort = rng.standard_normal(effort_count).tolist()
+        got = deserialize_message(writer(stamp_ns, values, velocity=velocity, effort=effort),
+                                  JointState)
+        assert got == reference(stamp_ns, values, velocity=velocity, effort=effort)
+        outputs = rng.standard_normal(10)
+        columns = [rng.integers(0, 10, count) for count in (len(names), velocity_count,
+                                                            effort_count)]
+        got = deserialize_message(writer.take(stamp_ns, outputs, columns), JointState)
+        assert got == reference(stamp_ns, outputs[columns[0]], velocity=outputs[columns[1]],
+                                effort=outputs[columns[2]])
+    with pytest.raises(contracts.ContractViolation):
+        writer(0, [1.0] * (len(names) + 1))
+    fallback = joint_state_writer(contracts.DIFFERENTIATOR_STATES)
+    assert isinstance(fallback, SerializedJointStateWriter)
+
+
+def test_message_writer_has_the_same_interface() -> None:
+    writer = MessageJointStateWriter(contracts.MULTI_MODE_MODAL, ['a/mode1'], 1, 1)
+    outputs = np.array([3.0, 2.0, 1.0])
+    msg = writer.take(7, outputs, [np.array([2]), np.array([1]), np.array([0])])
+    assert (list(msg.position), list(msg.velocity), list(msg.effort)) == ([1.0], [2.0], [3.0])
+    msg = writer(8, [4.0], velocity=[5.0], effort=[6.0])
+    assert contracts.stamp_to_ns(msg.header.stamp) == 8 and list(msg.effort) == [6.0]
+
+
+def test_multi_mode_node_publishes_batch_on_both_topics(ros_context: object) -> None:
+    """Every published number of both multi-mode topics, two laws side by side and the
+    extraction every third sample, equals batch() (the serialised writers included)."""
+    from beam_plant.presets import make_preset
+    from beam_plant.simulation import ExactSimulator
+
+    count, rate_hz = 300, 1000.0
+    k = np.arange(count)
+    plant_input = np.where(((7 * k) % 1000) * 2 < 1000, 0.1, -0.1)
+    y = ExactSimulator(make_preset('io_4_25'), 1.0 / rate_hz).batch(plant_input)[:, 0]
+    u = np.concatenate([[0.0], plant_input[:-1]])
+    overrides = {'method': 'adaptive,ls', 'modal_every_n_samples': 3, 'sample_rate_hz': rate_hz}
+    estimator = MultiModeEstimatorNode(context=ros_context, parameter_overrides=[
+        Parameter(name, value=value) for name, value in overrides.items()])
+    topics = [contracts.MULTI_MODE_PARAMETERS, contracts.MULTI_MODE_MODAL]
+    collector = Collector(topics, excite=False, context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(collector)
+    try:
+        assert spin_until(executor, lambda: all(
+            publisher.get_subscription_count() >= 1
+            for publisher in (estimator._pub_params, estimator._pub_modal)), 10.0)
+        for index in range(count):
+            estimator.on_measurement(contracts.MEASUREMENT.encode(
+                contracts.sample_stamp_ns(index, rate_hz), [y[index], 0.0, u[index]]))
+            executor.spin_once(timeout_sec=0.0)
+        assert spin_until(executor, lambda: all(
+            len(rows) >= count for rows in collector.got.values()), 30.0)
+    finally:
+        executor.shutdown()
+        for node in (estimator, collector):
+            node.destroy_node()
+    assert estimator.algorithm.estimators['ls'].settings.modal_every_n_samples == 3
+    values = dict(defaults(MM_PARAMETERS), **overrides)
+    reference = make_multi_mode(1.0 / rate_hz, values)
+    expected = reference.batch(y, u)
+    names = reference.channel_names
+    parameters = np.array([v for _, v, _ in collector.got[contracts.MULTI_MODE_PARAMETERS.name]])
+    modal = np.array([v for _, v, _ in collector.got[contracts.MULTI_MODE_MODAL.name]])
+    param_names = collector.got[contracts.MULTI_MODE_PARAMETERS.name][0][2]
+    assert param_names == [n for n in names if not n.split('/')[1].startswith(
+        ('omega', 'zeta', 'b_bar'))]
+    assert np.array_equal(parameters, expected[:, [names.index(n) for n in param_names]])
+    modal_columns = [names.index(f'{method}/{quantity}{i}{unit}')
+                     for quantity, unit in (('omega', '_rad_per_s'), ('zeta', ''),
+                                            ('b_bar', '_m_per_s2_V'))
+                     for method in ('adaptive', 'ls') for i in (1, 2)]
+    assert np.array_equal(modal, expected[:, modal_columns])
+    assert np.any(modal[100:] != 0.0)
+
+
+def test_serialized_writer_sends_what_a_message_object_sends(ros_context: object) -> None:
+    """Through DDS the refilled bytes arrive as long as an object's (no serialiser slack), and
+    rosbags, which refuses trailing bytes, reads them."""
+    from rosbags.typesys import get_typestore, Stores
+
+    node = Node('probe', context=ros_context)
+    received: list[bytes] = []
+    publisher = node.create_publisher(JointState, '/probe/states', contracts.SAMPLE_QOS)
+    node.create_subscription(JointState, '/probe/states', received.append, contracts.SAMPLE_QOS,
+                             raw=True)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    try:
+        assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1, 10.0)
+        for names, velocity_count, effort_count in ((['x1_hat_m', 'x2_hat_m_per_s'], 0, 0),
+                                                    (['mode1'], 1, 1),
+                                                    (['a/mode1', 'a/mode2', 'a/mode3'], 3, 3)):
+            writer = SerializedJointStateWriter(contracts.MULTI_MODE_MODAL, names,
+                                                velocity_count, effort_count)
+            values = [0.5] * len(names)
+            velocity, effort = [1.5] * velocity_count, [2.5] * effort_count
+            publisher.publish(contracts.MULTI_MODE_MODAL.writer(names)(
+                7, values, velocity=velocity, effort=effort))
+            publisher.publish(writer(7, values, velocity=velocity, effort=effort))
+            count = len(received) + 2
+            assert spin_until(executor, lambda: len(received) >= count, 10.0)
+            by_object, by_writer = received[-2:]
+            assert len(by_writer) == len(by_object)
+            msg = typestore.deserialize_cdr(by_writer, 'sensor_msgs/msg/JointState')
+            assert list(msg.name) == names and msg.position.tolist() == values
+            assert msg.effort.tolist() == effort and msg.header.stamp.nanosec == 7
+    finally:
+        executor.shutdown()
         node.destroy_node()

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from beam_estimation.batching import hold_refused
+from beam_estimation.multi_mode import batch_side_by_side, MultiModeEstimator
 from beam_estimation.unknown_dynamics import (
     ExtendedStateObserver,
     NominalModel,
@@ -117,6 +118,10 @@ class SideBySide:
         if not estimators:
             raise ValueError('SideBySide needs at least one estimator')
         self.estimators = dict(estimators)
+        # A single MultiModeEstimator returns a new array from each step: no copy needed.
+        only = next(iter(self.estimators.values()))
+        self._only = only if (len(self.estimators) == 1
+                              and isinstance(only, MultiModeEstimator)) else None
         self.channel_names: tuple[str, ...] = tuple(
             f'{key}/{name}' for key, est in self.estimators.items()
             for name in est.channel_names)
@@ -133,8 +138,17 @@ class SideBySide:
 
     def step(self, y: float, u: float) -> NDArray[np.float64]:
         """One sample through every estimator."""
+        if self._only is not None:
+            return self._only.step(y, u)
         return np.concatenate([est.step(y, u) for est in self.estimators.values()])
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
-        """Each estimator's batch, side by side: (N, len(channel_names))."""
-        return np.hstack([est.batch(y, u) for est in self.estimators.values()])
+        """Each estimator's batch, side by side: (N, len(channel_names)).
+
+        Multi-mode estimators share the filters, P, Q and lambda_min(P) where their settings
+        make them equal (:func:`~beam_estimation.multi_mode.batch_side_by_side`)."""
+        estimators = list(self.estimators.values())
+        if len(estimators) > 1 and all(isinstance(est, MultiModeEstimator)
+                                       for est in estimators):
+            return np.hstack(batch_side_by_side(estimators, y, u))
+        return np.hstack([est.batch(y, u) for est in estimators])

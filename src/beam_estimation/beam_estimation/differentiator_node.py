@@ -18,6 +18,7 @@ from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.differentiator import LevantDifferentiator, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
+from beam_estimation.serialized_writer import joint_state_writer
 
 PARAMETERS = {
     'lipschitz_bound': (50.0, float_descriptor(
@@ -50,7 +51,7 @@ class DifferentiatorNode(EstimatorNode):
         self._pub = self.create_publisher(
             contracts.DIFFERENTIATOR_STATES.msg_type, contracts.DIFFERENTIATOR_STATES.name,
             contracts.DIFFERENTIATOR_STATES.qos)
-        self._write = contracts.DIFFERENTIATOR_STATES.writer()
+        self._write = joint_state_writer(contracts.DIFFERENTIATOR_STATES)
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:

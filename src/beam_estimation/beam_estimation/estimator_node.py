@@ -11,6 +11,12 @@ set, otherwise from the first two stamps of the stream (the first sample waits f
 second). The input u of sample k is the voltage held over [t_(k-1), t_k): by default the
 ``applied_voltage_v`` channel of the measurement (the monitored amplifier output on the
 bench); with ``input_source = command`` it is the last command stamped before t_k.
+
+The per-sample path is kept short: a measurement with the contract's channels and finite
+values is read without the general decode, the gate's usual verdict is a shared constant,
+and the outputs go out as serialised messages refilled in place
+(:mod:`beam_estimation.serialized_writer`), which subscribers receive exactly as the
+message objects.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from beam_estimation.sample_gate import SampleGate
+from beam_estimation.sample_gate import ACCEPTED, SampleGate
 
 INPUT_SOURCES = ('measurement', 'command')
 
@@ -86,6 +92,9 @@ class EstimatorNode(Node, ABC):
         self._commands: list[tuple[int, float]] = []
         self._samples_since_diag = 0
         self._values = self.parameter_values()
+        self._apply_values()
+        self._measurement_names = list(contracts.MEASUREMENT.channel_names)
+        self._use_measured_input = self.input_source == 'measurement'
         if period_ns is not None:
             self.algorithm = self.make_algorithm(period_ns * 1e-9, self._values)
         self._pub_diag = self.create_publisher(
@@ -144,8 +153,14 @@ class EstimatorNode(Node, ABC):
     def on_parameters_set(self, params: list[Parameter]) -> None:
         """Apply an accepted change."""
         self._values.update({p.name: p.value for p in params})
+        self._apply_values()
         if params:
             self.rebuild(self._values)
+
+    def _apply_values(self) -> None:
+        """Cache the values the per-sample path reads."""
+        self._diagnostics_period_s = float(self._values['diagnostics_period_s'])
+        self.gate.max_gap_samples = int(self._values['max_gap_samples'])
 
     # -- data ------------------------------------------------------------------------------
     def on_command(self, msg: Any) -> None:
@@ -168,21 +183,42 @@ class EstimatorNode(Node, ABC):
 
     def on_measurement(self, msg: Any) -> None:
         """Admit, bridge gaps, step, publish."""
-        try:
-            stamp_ns, values = contracts.MEASUREMENT.decode(msg)
-        except contracts.NonFiniteSampleError:
-            self.gate.counts['non_finite'] += 1
-            self.get_logger().warning('non-finite sample rejected', throttle_duration_sec=1.0)
-            self._diagnose_soon()
+        # The common case without the contract's general decode: the channel names and
+        # three finite values (any other message takes the decode, which says what is wrong).
+        stamp = msg.header.stamp
+        position = msg.position
+        if len(position) == 3 and msg.name == self._measurement_names:
+            y, strain, u = position
+            y, u = float(y), float(u)
+            if not math.isfinite(strain):
+                y = math.nan                    # rejected below, by the decode
+        else:
+            y = u = math.nan
+        if not (math.isfinite(y) and math.isfinite(u)):
+            try:
+                stamp_ns, values = contracts.MEASUREMENT.decode(msg)
+                if values.size != 3:
+                    raise contracts.ContractViolation(
+                        f'{contracts.MEASUREMENT.name}: {values.size} values for 3 channels')
+            except contracts.NonFiniteSampleError:
+                self.gate.counts['non_finite'] += 1
+                self.get_logger().warning('non-finite sample rejected',
+                                          throttle_duration_sec=1.0)
+                self._diagnose_soon()
+                return
+            except contracts.ContractViolation as error:
+                self.gate.counts['non_finite'] += 1
+                self.get_logger().warning(f'sample rejected: {error}', throttle_duration_sec=1.0)
+                return
+            y, u = float(values[0]), float(values[2])
+        else:
+            stamp_ns = int(stamp.sec) * contracts.NANOSECONDS_PER_SECOND + int(stamp.nanosec)
+        if not self._use_measured_input:
+            u = self._input_before(stamp_ns)
+        admission = self.gate.admit(stamp_ns, (y, u))
+        if admission is ACCEPTED and self.algorithm is not None:
+            self._process(stamp_ns, y, u)            # one period after the last sample
             return
-        except contracts.ContractViolation as error:
-            self.gate.counts['non_finite'] += 1
-            self.get_logger().warning(f'sample rejected: {error}', throttle_duration_sec=1.0)
-            return
-        y = float(values[0])
-        u = float(values[2]) if self.input_source == 'measurement' else self._input_before(
-            stamp_ns)
-        admission = self.gate.admit(stamp_ns, [y, u])
         if not admission.accepted:
             self.get_logger().warning(
                 f'sample at {stamp_ns} ns rejected ({admission.verdict})',
@@ -215,7 +251,7 @@ class EstimatorNode(Node, ABC):
             self.counters['non_finite_outputs'] += 1
         self._samples_since_diag += 1
         period = self.gate.sample_period_s or 1.0
-        if self._samples_since_diag * period >= float(self._values['diagnostics_period_s']):
+        if self._samples_since_diag * period >= self._diagnostics_period_s:
             self.publish_diagnostics(stamp_ns)
 
     def _diagnose_soon(self) -> None:
@@ -237,7 +273,10 @@ def all_finite(outputs: Any) -> bool:
     """True when every number in ``outputs`` (array, number, or tuple/dict of them) is
     finite."""
     if isinstance(outputs, np.ndarray):
-        return bool(np.isfinite(outputs).all())
+        # A sum of finite numbers is finite unless it overflows; a NaN or Inf makes it NaN
+        # or Inf. Only an overflowing sum needs the elementwise test.
+        total = sum(outputs.ravel().tolist())
+        return -math.inf < total < math.inf or bool(np.isfinite(outputs).all())
     if isinstance(outputs, dict):
         return all(all_finite(v) for v in outputs.values())
     if isinstance(outputs, (tuple, list)):

@@ -132,7 +132,10 @@ Python generated from its coefficients; the memories are stacked and advanced by
 expression; the LAPACK routines are called without np.linalg's wrappers; the extraction runs
 in Python floats and is skipped while Theta_hat is held. :meth:`MultiModeEstimator.batch`
 vectorises the filters, the memories and the extraction, and calls the same per-matrix
-LAPACK routines as the step, so that batch equals repeated step bit for bit.
+LAPACK routines as the step, so that batch equals repeated step bit for bit. What remains
+per sample in batch is those LAPACK calls (lambda_min(P) alone is about 5 us) and the law's
+recursion; several laws on the same samples (:func:`batch_side_by_side`, which
+``chains.SideBySide`` uses) compute the filters, P, Q and lambda_min(P) once.
 """
 
 from __future__ import annotations
@@ -759,6 +762,16 @@ def _spd_solve(matrix: FloatArray, right: FloatArray) -> FloatArray | None:
     return None if info else solution
 
 
+def _spd_solve_consuming(matrix: FloatArray, right: FloatArray) -> FloatArray | None:
+    """:func:`_spd_solve` for an exactly symmetric C-ordered ``matrix`` and a contiguous
+    ``right`` that are not needed afterwards: LAPACK factors and solves in their storage
+    (``matrix.T`` is the Fortran array of the same matrix, whose lower triangle holds the
+    same numbers), which saves the wrapper's copies; the bits are those of
+    :func:`_spd_solve`."""
+    _, solution, info = _dposv(matrix.T, right, 1, overwrite_a=1, overwrite_b=1)
+    return None if info else solution
+
+
 def _scaled_solve(matrix: FloatArray, right: FloatArray) -> FloatArray | None:
     """A^-1 b (p,) for a general graded A, by LU with partial pivoting after Jacobi scaling:
     A = D^-1 S D^-1, D = diag(A)^-1/2, x = D S^-1 D b. None if A is singular or its diagonal
@@ -773,10 +786,21 @@ def _scaled_solve(matrix: FloatArray, right: FloatArray) -> FloatArray | None:
 
 def _lambda_min(matrices: FloatArray, singular: NDArray[np.bool_]) -> FloatArray:
     """:func:`_level` of each matrix (K, p, p); 0 where marked ``singular`` (known to be rank
-    deficient, such as P_k for k < p after a reset)."""
-    out = np.zeros(matrices.shape[0])
-    for row in np.flatnonzero(~singular).tolist():
-        out[row] = _level(matrices[row])
+    deficient, such as P_k for k < p after a reset). The loop is :func:`_level` written out."""
+    largest = np.zeros(matrices.shape[0])
+    rows = np.flatnonzero(~singular)
+    if rows.size:
+        dsygv = _dsygv
+        identity = _IDENTITIES[matrices.shape[1]]
+        tops = []
+        contiguous = rows[-1] - rows[0] + 1 == rows.size       # singular ones lead
+        for matrix in (matrices[rows[0]:rows[-1] + 1] if contiguous else matrices[rows]):
+            eigenvalues, _, info = dsygv(identity, matrix, 1, 'N', 'L')
+            tops.append(0.0 if info else eigenvalues.item(-1))
+        largest[rows] = tops
+    with np.errstate(divide='ignore', over='ignore'):
+        out = np.where(largest > 0.0, 1.0 / largest, 0.0)
+    out[~np.isfinite(out)] = 0.0
     return out
 
 
@@ -1077,9 +1101,6 @@ class IORegressor:
                 out[start] = self._psi
                 start += 1
         return out
-
-
-_add_reduce = np.add.reduce
 
 
 def _all_finite_floats(values: list[float]) -> bool:
@@ -1416,6 +1437,7 @@ class MultiModeEstimator:
             self._symmetric_law = bool(np.all(inverse_gamma == inverse_gamma[0]))
             self._adaptation = gamma[0] * dt if self._symmetric_law else inverse_gamma
         self._decays = np.array(decays)[:, None, None]
+        self._ones = np.ones(len(decays) * (p + 1) * p)
         self._unused_rows = list(range(1, self._level_count)) + (
             [self._memory] if method == 'adaptive' else [])
         self._law = {'adaptive': self._adaptive_law, 'gradient': self._gradient_law,
@@ -1429,6 +1451,7 @@ class MultiModeEstimator:
             + tuple(f'b_bar{i}_m_per_s2_V' for i in range(1, n + 1))
             + ('lambda_min_P', 'excitation_level', 'modal_valid', 'adaptation_frozen'))
         self.rejected_updates = 0
+        self._shared: SharedPasses | None = None
         self._set_parameters(self._initial_parameters.copy())
         self._modal: tuple[float, ...] = (0.0,) * (3 * n)
         self.modal_valid = False
@@ -1570,7 +1593,7 @@ class MultiModeEstimator:
         memory = stack[self._memory, :p]                            # H^-1
         if self._symmetric_law:
             step_pq = self._adaptation * stack[0]                   # Gamma dt [P; Q^T]
-            return _spd_solve(memory + step_pq[:p], memory.dot(theta) + step_pq[p])
+            return _spd_solve_consuming(memory + step_pq[:p], memory.dot(theta) + step_pq[p])
         weighted = memory * self._adaptation                        # H^-1 Gamma^-1
         step_pq = self.sample_period_s * stack[0]                   # dt [P; Q^T]
         return self._adaptive_update(weighted + step_pq[:p], weighted, step_pq[p], theta)
@@ -1619,8 +1642,9 @@ class MultiModeEstimator:
         # One sum tests everything (P is finite only if Psi is, and Psi only if all of the
         # chain is, but for the first u section); only if it is not finite are the parts
         # that must be finite (not the unused rows, nor a memory that freezing will hold)
-        # examined.
-        careful = not math.isfinite(chain[0][0] + _add_reduce(stack, None))
+        # examined. (The sum as a dot product with ones, the cheapest reduction here: a NaN
+        # or Inf makes it non-finite, and a sum that merely overflows only costs the checks.)
+        careful = not math.isfinite(chain[0][0] + stack.reshape(-1).dot(self._ones))
         if careful:
             if not (_all_finite_floats(chain[0]) and _all_finite_floats(chain[1])
                     and np.isfinite(stack[0]).all()
@@ -1672,16 +1696,16 @@ class MultiModeEstimator:
 
     # -- many samples --------------------------------------------------------------------
 
-    def _advance(self, ys: FloatArray, us: FloatArray) -> tuple[FloatArray, int]:
-        """Process finite samples of index >= 1. Returns (outputs, accepted count).
-
-        Stops before the first sample whose filters or matrices would not be finite.
-        """
+    def _regression_pass(self, ys: FloatArray, us: FloatArray) -> tuple[Any, ...]:
+        """The part of :meth:`_advance` that does not depend on the law: the filters, Psi,
+        P, Q, the monitor and the levels over finite samples of index >= 1 (in order: chain,
+        psi, outer, cross, outer_prev, cross_prev, p_tri, q_vec, monitor, lambda_p, level,
+        finite)."""
         count = ys.size
         p = self.parameter_count
         rows, cols = self._rows, self._cols
         half, forget = self._half_dt, self._forget
-        state, memory = self._stack, self._memory
+        state = self._stack
         chain, psi = self.regressor._propagate(ys, us)
         outer = psi[:, rows] * psi[:, cols]
         cross = psi * ys[:, None]
@@ -1696,6 +1720,41 @@ class MultiModeEstimator:
                                  state[1][rows, cols])
         indices = self.sample_index + np.arange(count)
         lambda_p, level = self._levels(p_tri, monitor, indices)
+        finite = (np.isfinite(psi).all(axis=1) & np.isfinite(chain).all(axis=(1, 2))
+                  & np.isfinite(p_tri).all(axis=1) & np.isfinite(q_vec).all(axis=1))
+        if monitor is not None:
+            finite &= np.isfinite(monitor).all(axis=1)
+        return (chain, psi, outer, cross, outer_prev, cross_prev, p_tri, q_vec, monitor,
+                lambda_p, level, finite)
+
+    def _shared_key(self, ys: FloatArray, us: FloatArray) -> bytes:
+        """Everything :meth:`_regression_pass` depends on: settings, state and samples."""
+        regressor = self.regressor
+        settings = repr((self.n_modes, self.sample_period_s, self.filter_pole_rad_s,
+                         regressor.output_hold_order, self._forget, self._monitor_decay,
+                         regressor.sample_index, regressor._state, regressor._lags))
+        layers = self._stack[:self._level_count]
+        return b''.join((settings.encode(), self._outer.tobytes(), layers.tobytes(),
+                         ys.tobytes(), us.tobytes()))
+
+    def _advance(self, ys: FloatArray, us: FloatArray) -> tuple[FloatArray, int]:
+        """Process finite samples of index >= 1. Returns (outputs, accepted count).
+
+        Stops before the first sample whose filters or matrices would not be finite.
+        """
+        count = ys.size
+        p = self.parameter_count
+        rows, cols = self._rows, self._cols
+        half = self._half_dt
+        state, memory = self._stack, self._memory
+        if self._shared is None:
+            passed = self._regression_pass(ys, us)
+        else:
+            passed = self._shared.get(self._shared_key(ys, us),
+                                      lambda: self._regression_pass(ys, us))
+        (chain, psi, outer, cross, outer_prev, cross_prev, p_tri, q_vec, monitor,
+         lambda_p, level, finite) = passed
+        indices = self.sample_index + np.arange(count)
         frozen = level < self.settings.freeze_threshold
         inverse = ls_vector = None
         if self.method == 'adaptive':
@@ -1707,11 +1766,9 @@ class MultiModeEstimator:
                                       state[memory][rows, cols], frozen)
             ls_vector = _held_recursion(1.0, half * (cross_prev + cross), state[memory, p],
                                         frozen)
-        finite = (np.isfinite(psi).all(axis=1) & np.isfinite(chain).all(axis=(1, 2))
-                  & np.isfinite(p_tri).all(axis=1) & np.isfinite(q_vec).all(axis=1))
-        for item in (monitor, inverse, ls_vector):
+        for item in (inverse, ls_vector):
             if item is not None:
-                finite &= np.isfinite(item).all(axis=1)
+                finite = finite & np.isfinite(item).all(axis=1)
         accepted = int(np.argmin(finite)) if not finite.all() else count
         if accepted == 0:
             return np.empty((0, len(self.channel_names))), 0
@@ -1776,11 +1833,15 @@ class MultiModeEstimator:
                             ls_vector: FloatArray | None) -> FloatArray:
         """Theta_hat at every sample (N, p); refused updates keep the previous value.
 
-        Each update is the step's, on the same matrices (so the same bits).
+        Each update is the step's, on the same matrices (so the same bits): the loops below
+        are :meth:`_gradient_law`, :meth:`_adaptive_law` and :meth:`_ls_law` written out
+        over the samples that are not frozen (those hold Theta_hat).
         """
-        held = frozen.tolist()
-        rows: list = []
+        active = np.flatnonzero(~frozen)
         current = self._theta
+        updates: list[FloatArray] = []        # Theta_hat after each active sample
+        refused = 0
+        inf = math.inf
         if self.method == 'gradient':
             gain = self._gradient_gain
             stiffness = np.zeros(psi.shape[0])
@@ -1789,38 +1850,66 @@ class MultiModeEstimator:
             dt = self.sample_period_s
             factor = np.array([_gradient_factor(x) for x in (stiffness * dt).tolist()]) * dt
             direction = gain[None, :] * psi * factor[:, None]
-            for k, y in enumerate(ys.tolist()):
-                if not held[k]:
-                    candidate = current + direction[k] * (y - psi[k].dot(current))
-                    if _all_finite_floats(candidate.tolist()):
-                        current = candidate
-                    else:
-                        self.rejected_updates += 1
-                rows.append(current)
-            return np.array(rows).reshape(len(rows), psi.shape[1])
-        assert inverse is not None
-        active = np.flatnonzero(~frozen)
-        if self.method == 'adaptive':
+            for y, towards, regressor in zip(ys[active].tolist(), direction[active],
+                                             psi[active]):
+                candidate = current + towards * (y - regressor.dot(current))
+                values = candidate.tolist()
+                total = sum(values)
+                if -inf < total < inf or all(map(math.isfinite, values)):
+                    current = candidate
+                else:
+                    refused += 1
+                updates.append(current)
+        elif self.method == 'adaptive' and self._symmetric_law:
+            assert inverse is not None
+            left = inverse[active][:, self._lookup]
+            step = self._adaptation
+            system = left + step * p_tri[active][:, self._lookup]
+            step_q = step * q_vec[active]
+            dposv = _dposv
+            for matrix, memory, drive in zip(system, left, step_q):
+                # _spd_solve_consuming: the rows of ``system`` are used once.
+                _, candidate, info = dposv(matrix.T, memory.dot(current) + drive, 1,
+                                           overwrite_a=1, overwrite_b=1)
+                values = candidate.tolist()
+                total = sum(values)
+                if not info and (-inf < total < inf or all(map(math.isfinite, values))):
+                    current = candidate
+                else:
+                    refused += 1
+                updates.append(current)
+        elif self.method == 'adaptive':
+            assert inverse is not None
             system, left, step_q = self._adaptive_system(
                 inverse[active][:, self._lookup], p_tri[active][:, self._lookup],
                 q_vec[active])
-        else:
-            assert ls_vector is not None
-            system, right = inverse[active][:, self._lookup], ls_vector[active]
-        j = 0
-        for k in range(len(held)):
-            if not held[k]:
-                if self.method == 'adaptive':
-                    candidate = self._adaptive_update(system[j], left[j], step_q[j], current)
+            for matrix, memory, drive in zip(system, left, step_q):
+                solution = self._adaptive_update(matrix, memory, drive, current)
+                if solution is not None and _all_finite_floats(solution.tolist()):
+                    current = solution
                 else:
-                    candidate = _spd_solve(system[j], right[j])
-                j += 1
-                if candidate is not None and _all_finite_floats(candidate.tolist()):
+                    refused += 1
+                updates.append(current)
+        else:
+            assert inverse is not None and ls_vector is not None
+            dposv = _dposv
+            # _spd_solve_consuming: the rows of these copies are used once.
+            for matrix, right in zip(inverse[active][:, self._lookup], ls_vector[active]):
+                _, candidate, info = dposv(matrix.T, right, 1, overwrite_a=1, overwrite_b=1)
+                values = candidate.tolist()
+                total = sum(values)
+                if not info and (-inf < total < inf or all(map(math.isfinite, values))):
                     current = candidate
                 else:
-                    self.rejected_updates += 1
-            rows.append(current)
-        return np.array(rows).reshape(len(rows), psi.shape[1])
+                    refused += 1
+                updates.append(current)
+        self.rejected_updates += refused
+        p = psi.shape[1]
+        rows = np.array(updates).reshape(len(updates), p)
+        if active.size == frozen.shape[0]:
+            return rows
+        held = np.vstack([self._theta[None], rows])     # a frozen sample repeats the last
+        return held[np.cumsum(~frozen)]
 
     # -- public streaming interface ------------------------------------------------------
 
@@ -1882,3 +1971,45 @@ class MultiModeEstimator:
                 out[start] = self._published()
                 start += 1
         return out
+
+
+class SharedPasses:
+    """The law-independent part of :meth:`MultiModeEstimator.batch`, computed once for
+    several estimators that run on the same samples (see :func:`batch_side_by_side`).
+
+    An entry is keyed by everything the filters, P, Q and the levels depend on: settings,
+    state and samples, so that an estimator whose state has diverged (a refused update that
+    the others accepted) computes its own, and a shared entry is what it would compute.
+    """
+
+    def __init__(self, users: int) -> None:
+        self._users = users
+        self._entries: dict[bytes, list[Any]] = {}
+
+    def get(self, key: bytes, compute: Callable[[], tuple[Any, ...]]) -> tuple[Any, ...]:
+        """The pass for ``key``, computed by ``compute`` the first time."""
+        entry = self._entries.get(key)
+        if entry is None:
+            entry = self._entries[key] = [compute(), 0]
+        entry[1] += 1
+        if entry[1] >= self._users:
+            del self._entries[key]                  # every estimator has had it
+        return entry[0]
+
+
+def batch_side_by_side(estimators: list[MultiModeEstimator], y: ArrayLike, u: ArrayLike
+                       ) -> list[FloatArray]:
+    """``[estimator.batch(y, u) for estimator in estimators]``, with the filters, P, Q and
+    lambda_min(P) computed once for estimators whose settings and state make them equal
+    (e.g. the three laws of one node): the same outputs, bit for bit, in less time. A
+    shared pass is kept until the last estimator has taken it: about 1 kB per sample for
+    n = 2 (the arrays one estimator's batch builds anyway)."""
+    ys, us = _pair(y, u)
+    shared = SharedPasses(len(estimators))
+    for estimator in estimators:
+        estimator._shared = shared
+    try:
+        return [estimator.batch(ys, us) for estimator in estimators]
+    finally:
+        for estimator in estimators:
+            estimator._shared = None

@@ -18,6 +18,7 @@ from typing import Any, Sequence
 from beam_msgs_py import contracts
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
+import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from beam_estimation.chains import SideBySide
@@ -31,6 +32,7 @@ from beam_estimation.multi_mode import (
     MultiModeEstimator,
     thesis_gains,
 )
+from beam_estimation.serialized_writer import joint_state_writer
 
 THESIS = [0.0]
 
@@ -52,6 +54,9 @@ PARAMETERS = {
         'Forgetting l of the P/Q filters (4.12) [1/s]', 0.0, 1e6)),
     'freeze_threshold': (0.0, float_descriptor(
         'Freeze adaptation while lambda_min(P) is below this (0 = never) [-]', 0.0, 1e30)),
+    'modal_every_n_samples': (1, int_descriptor(
+        'Extract omega, zeta, b_bar (4.9)-(4.11) at every N-th sample and publish the last '
+        'extraction in between [samples]; 1 = at every sample', 1, 1000000, read_only=True)),
     'adaptive_gain': (THESIS, _array('Gamma of (4.20), one value or one per parameter')),
     'adaptive_initial_gain': (THESIS, _array('diag H(0) of (4.16), one per parameter')),
     'adaptive_gain_forgetting_rate_per_s': (-1.0, float_descriptor(
@@ -111,7 +116,8 @@ def make_multi_mode(sample_period_s: float, values: dict[str, Any]) -> SideBySid
     n_modes = int(values['n_modes'])
     settings = EstimatorSettings(
         forgetting_rate_per_s=float(values['forgetting_rate_per_s']),
-        freeze_threshold=float(values['freeze_threshold']))
+        freeze_threshold=float(values['freeze_threshold']),
+        modal_every_n_samples=int(values['modal_every_n_samples']))
     return SideBySide({
         method: MultiModeEstimator(
             n_modes, sample_period_s, float(values['filter_pole_rad_s']), method=method,
@@ -138,7 +144,8 @@ class MultiModeEstimatorNode(EstimatorNode):
         return make_multi_mode(sample_period_s, values)
 
     def _make_layout(self) -> tuple[Any, ...]:
-        """Column indices of Theta/excitation and of omega/zeta/b_bar in the outputs."""
+        """Writers of both topics, with the columns of the outputs each field takes:
+        Theta/excitation, and omega/zeta/b_bar."""
         n = int(self._values['n_modes'])
         param_cols, param_names, omega, zeta, gain, modal_names = [], [], [], [], [], []
         offset = 0
@@ -154,17 +161,20 @@ class MultiModeEstimatorNode(EstimatorNode):
             gain += [offset + names.index(f'b_bar{i}_m_per_s2_V') for i in range(1, n + 1)]
             modal_names += [f'{method}/mode{i}' for i in range(1, n + 1)]
             offset += len(names)
-        return (param_cols, contracts.MULTI_MODE_PARAMETERS.writer(param_names), omega, zeta,
-                gain, contracts.MULTI_MODE_MODAL.writer(modal_names))
+        none = np.zeros(0, dtype=np.intp)
+        return (
+            joint_state_writer(contracts.MULTI_MODE_PARAMETERS, param_names),
+            (np.array(param_cols, dtype=np.intp), none, none),
+            joint_state_writer(contracts.MULTI_MODE_MODAL, modal_names, len(zeta), len(gain)),
+            tuple(np.array(cols, dtype=np.intp) for cols in (omega, zeta, gain)))
 
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """Theta_hat with excitation, then omega/zeta/b_bar, per method."""
         if self._layout is None:
             self._layout = self._make_layout()
-        param_cols, write_params, omega, zeta, gain, write_modal = self._layout
-        self._pub_params.publish(write_params(stamp_ns, outputs[param_cols]))
-        self._pub_modal.publish(write_modal(stamp_ns, outputs[omega], velocity=outputs[zeta],
-                                            effort=outputs[gain]))
+        write_params, param_columns, write_modal, modal_columns = self._layout
+        self._pub_params.publish(write_params.take(stamp_ns, outputs, param_columns))
+        self._pub_modal.publish(write_modal.take(stamp_ns, outputs, modal_columns))
 
 
 def main(args: Sequence[str] | None = None) -> int:

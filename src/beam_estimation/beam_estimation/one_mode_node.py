@@ -21,6 +21,7 @@ from beam_msgs_py.params import float_descriptor, text_descriptor
 from beam_estimation.differentiator import DifferentiatorSettings, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.one_mode import OneModeChain, OneModeGains
+from beam_estimation.serialized_writer import joint_state_writer
 
 PARAMETERS = {
     'b11': (9.64, float_descriptor('Known modal input gain b11 = z1/m11 [m/(s^2 V)]',
@@ -80,9 +81,9 @@ class OneModeEstimatorNode(EstimatorNode):
         self._pub_modal = self.create_publisher(
             contracts.ONE_MODE_MODAL.msg_type, contracts.ONE_MODE_MODAL.name,
             contracts.ONE_MODE_MODAL.qos)
-        self._write_states = contracts.ONE_MODE_STATES.writer()
-        self._write_params = contracts.ONE_MODE_PARAMETERS.writer()
-        self._write_modal = contracts.ONE_MODE_MODAL.writer(['mode1'])
+        self._write_states = joint_state_writer(contracts.ONE_MODE_STATES)
+        self._write_params = joint_state_writer(contracts.ONE_MODE_PARAMETERS)
+        self._write_modal = joint_state_writer(contracts.ONE_MODE_MODAL, ['mode1'], 1, 1)
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
@@ -106,12 +107,12 @@ class OneModeEstimatorNode(EstimatorNode):
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """States, Theta_hat, omega/zeta/b11."""
         values, excitation, frozen = outputs
-        self._pub_states.publish(self._write_states(stamp_ns, values[:2]))
+        x1, x2, theta1, theta2, omega, zeta = values.tolist()
+        self._pub_states.publish(self._write_states(stamp_ns, (x1, x2)))
         self._pub_params.publish(self._write_params(
-            stamp_ns, [values[2], values[3], excitation, frozen]))
+            stamp_ns, (theta1, theta2, excitation, frozen)))
         self._pub_modal.publish(self._write_modal(
-            stamp_ns, [values[4]], velocity=[values[5]],
-            effort=[self.algorithm.estimator.b11]))
+            stamp_ns, (omega,), velocity=(zeta,), effort=(self.algorithm.estimator.b11,)))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -56,6 +56,14 @@ class Admission:
         return self.verdict == ACCEPT
 
 
+ACCEPTED = Admission(ACCEPT)
+"""A sample one period after the last: step the algorithm with it."""
+FIRST = Admission(ACCEPT, first=True)
+RESTART = Admission(ACCEPT, restart=True)
+NON_FINITE = Admission(REJECT_NON_FINITE)
+NOT_LATER = Admission(REJECT_NOT_LATER)
+
+
 @dataclass
 class SampleGate:
     """Checks stamps and values of a stream (see the module docstring).
@@ -87,31 +95,44 @@ class SampleGate:
             raise ValueError(f'tolerance must lie in (0, 0.5), got {self.tolerance}')
 
     def admit(self, stamp_ns: int, values: Sequence[float]) -> Admission:
-        """Judge one sample and update the gate's state when it is accepted."""
-        if not all(math.isfinite(float(v)) for v in values):
-            self.counts[REJECT_NON_FINITE] += 1
-            return Admission(REJECT_NON_FINITE)
-        if self.last_stamp_ns is None:
-            self.last_stamp_ns = int(stamp_ns)
-            self.counts['accepted'] += 1
-            return Admission(ACCEPT, first=True)
-        delta = int(stamp_ns) - self.last_stamp_ns
+        """Judge one sample and update the gate's state when it is accepted.
+
+        The verdicts without a gap are shared instances (:data:`ACCEPTED`, ...): an
+        estimator node admits every sample, and building an Admission costs more than the
+        checks."""
+        counts = self.counts
+        for value in values:
+            if not math.isfinite(value):
+                counts[REJECT_NON_FINITE] += 1
+                return NON_FINITE
+        stamp_ns = int(stamp_ns)
+        last = self.last_stamp_ns
+        if last is None:
+            self.last_stamp_ns = stamp_ns
+            counts['accepted'] += 1
+            return FIRST
+        delta = stamp_ns - last
         if delta <= 0:
-            self.counts[REJECT_NOT_LATER] += 1
-            return Admission(REJECT_NOT_LATER)
-        if self.sample_period_ns is None:
-            self.sample_period_ns = delta
-        periods = delta / self.sample_period_ns
+            counts[REJECT_NOT_LATER] += 1
+            return NOT_LATER
+        period = self.sample_period_ns
+        if period is None:
+            period = self.sample_period_ns = delta
+        self.last_stamp_ns = stamp_ns
+        counts['accepted'] += 1
+        if delta == period:
+            return ACCEPTED
+        periods = delta / period
         whole = max(1, int(round(periods)))
         if abs(periods - whole) > self.tolerance:
-            self.counts['irregular'] += 1
-        self.last_stamp_ns = int(stamp_ns)
-        self.counts['accepted'] += 1
+            counts['irregular'] += 1
         missing = whole - 1
         if missing > self.max_gap_samples:
-            self.counts['restarts'] += 1
-            return Admission(ACCEPT, restart=True)
-        self.counts['bridged_samples'] += missing
+            counts['restarts'] += 1
+            return RESTART
+        if not missing:
+            return ACCEPTED
+        counts['bridged_samples'] += missing
         return Admission(ACCEPT, fill=missing)
 
     @property

@@ -20,6 +20,7 @@ from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
 from beam_estimation.estimator_node import EstimatorNode
+from beam_estimation.serialized_writer import joint_state_writer
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
 
@@ -79,7 +80,7 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
         self._pub = self.create_publisher(
             contracts.DISTURBANCE_ESTIMATE.msg_type, contracts.DISTURBANCE_ESTIMATE.name,
             contracts.DISTURBANCE_ESTIMATE.qos)
-        self._write: contracts.JointStateWriter | None = None
+        self._write: Any = None
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
@@ -89,7 +90,8 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """x1, x2 and the estimator's channels (F_w_hat first)."""
         if self._write is None or self._write.names != self.algorithm.channel_names:
-            self._write = contracts.DISTURBANCE_ESTIMATE.writer(self.algorithm.channel_names)
+            self._write = joint_state_writer(contracts.DISTURBANCE_ESTIMATE,
+                                             self.algorithm.channel_names)
         self._pub.publish(self._write(stamp_ns, outputs))
 
 
