@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 import subprocess
 import sys
+import time
 
 import pytest
 import yaml
@@ -58,6 +59,47 @@ def test_plant_refuses_bad_parameters_with_a_message(args: list[str], fragment: 
     assert 'invalid configuration' in result.stderr and fragment in result.stderr
 
 
+def _graph_node_names() -> set[str]:
+    """Names of the nodes on this test's ROS domain, seen from a short-lived probe."""
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        probe = rclpy.create_node('installed_nodes_probe', context=context)
+        time.sleep(0.3)
+        names = {f'{ns.rstrip("/")}/{n}' for n, ns in probe.get_node_names_and_namespaces()}
+        probe.destroy_node()
+        return names
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def _wait_until_on_graph(proc: subprocess.Popen, known: set[str],
+                         timeout_s: float = 60.0) -> set[str]:
+    """The names of the nodes not in ``known`` once one is on the graph (the process has
+    imported, built its node and started spinning); empty if the process exits or
+    ``timeout_s`` passes.
+    Waiting for the graph instead of a fixed time keeps a loaded machine from sending
+    SIGINT while the interpreter is still importing."""
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        probe = rclpy.create_node('installed_nodes_probe', context=context)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and proc.poll() is None:
+            names = {f'{ns.rstrip("/")}/{n}' for n, ns in probe.get_node_names_and_namespaces()}
+            new = names - known - {'/installed_nodes_probe'}
+            if new:
+                probe.destroy_node()
+                return new
+            time.sleep(0.1)
+        probe.destroy_node()
+        return set()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: object,
                                                         tmp_path: Path) -> None:
     env = colcon_workspace.environment()  # type: ignore[attr-defined]
@@ -67,14 +109,18 @@ def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: obj
                    ('beam_estimation', 'multi_mode_estimator'),
                    ('beam_estimation', 'unknown_dynamics_estimator'),
                    ('beam_control', 'controller'), ('beam_control', 'excitation'))
+    known = _graph_node_names()
     for package, name in executables:
         exe = colcon_workspace.executable(package, name)  # type: ignore[attr-defined]
         args = ['--ros-args', '-p', f'output:={tmp_path / "bag"}'] if name == 'record' else []
         proc = subprocess.Popen([str(exe), *args], env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
         try:
+            joined = _wait_until_on_graph(proc, known)
+            assert joined, f'{name} never joined the graph'
+            known |= joined  # a stopped node may linger in discovery for a while
             with pytest.raises(subprocess.TimeoutExpired):
-                proc.wait(timeout=2.0)  # still running: it started and spins
+                proc.wait(timeout=0.5)  # still running: it started and spins
         finally:
             proc.send_signal(2)
             code = proc.wait(timeout=20.0)
