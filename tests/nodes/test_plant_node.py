@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from beam_msgs_py import contracts
+from beam_msgs_py.static_executor import StaticExecutor
 from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
 from beam_plant.plant_node import PlantNode
 from conftest import spin_until
@@ -223,3 +224,64 @@ def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object,
     on_time = np.isclose(applied[:-1], answered, rtol=0, atol=1e-12)
     assert samples - 1 - on_time.sum() <= plant.counters['deadline_misses'], (
         f'{samples - 1 - on_time.sum()} samples not answered on time; {plant.summary()}')
+
+
+def test_latency_record_times_every_answered_sample(ros_context: object, tmp_path) -> None:
+    samples = 200
+    path = tmp_path / 'latency.npy'
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='one_mode_2_110'), Parameter('mode', value='realtime'),
+        Parameter('duration_s', value=(samples - 1) / 800.0),
+        Parameter('latency_log_path', value=str(path))])
+    controller = LoopCloser(context=ros_context)
+    executor = StaticExecutor(context=ros_context)
+    executor.add_node(plant)
+    executor.add_node(controller)
+    try:
+        assert plant.run(executor, timeout_s=60.0)
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        controller.destroy_node()
+    table = np.load(path)
+    print(f'\nrealtime with latency record: {plant.summary()}; p50 '
+          f'{np.nanmedian(table[:, 0]):.0f} us')
+    assert table.shape == (samples, 2)
+    latency, lateness = table.T
+    answered = np.isfinite(latency)
+    # Every sample but a miss is answered before the next one; a miss may still be timed
+    # (a late command) or not (none came before the run ended).
+    assert answered.sum() >= samples - plant.counters['deadline_misses']
+    assert np.all(latency[answered] > 0.0)
+    # The deadline scheduler records how late each sample after the first went out.
+    assert np.isnan(lateness[0]) and np.all(np.isfinite(lateness[1:]))
+    assert np.all(lateness[1:] >= 0.0)
+    # A miss is a command that came after the next sample was due: it took longer than a
+    # period from the due time (sample 0 is due when it is published).
+    from_due = latency + np.nan_to_num(lateness, nan=0.0)
+    assert plant.counters['deadline_misses'] <= np.sum(~(from_due <= 1e6 / 800.0))
+
+
+def test_latency_record_is_off_by_default(ros_context: object) -> None:
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='one_mode_2_110')])
+    try:
+        assert plant.latency_log_path == ''
+        assert not hasattr(plant, '_latency_record')
+    finally:
+        plant.destroy_node()
+
+
+@pytest.mark.parametrize('mode, depth, expected', [
+    ('realtime', -1, contracts.REALTIME_PUBLISHER_DEPTH), ('lockstep', -1, 5000),
+    ('realtime', 0, 5000), ('lockstep', 50, 50)])
+def test_publisher_depth(ros_context: object, mode: str, depth: int, expected: int) -> None:
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='one_mode_2_110'), Parameter('mode', value=mode),
+        Parameter('publisher_depth', value=depth)])
+    try:
+        for publisher in (plant._pub_measurement, plant._pub_output, plant._pub_state):
+            assert publisher.qos_profile.depth == expected
+            assert publisher.qos_profile.reliability == contracts.SAMPLE_QOS.reliability
+    finally:
+        plant.destroy_node()

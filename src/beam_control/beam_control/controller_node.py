@@ -35,6 +35,7 @@ from typing import Any, Sequence
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_estimation.velocity import VELOCITY_SOURCES
 from beam_msgs_py import contracts
+from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import (
     float_descriptor,
@@ -43,6 +44,7 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
+from beam_msgs_py.static_executor import check_executor_name, executor_parameter
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -121,6 +123,12 @@ PARAMETERS: ParameterSpecs = {
         'command is 0 V [-]', 1, 10_000_000, read_only=True)),
     'diagnostics_period_s': (1.0, float_descriptor(
         'Sample time between diagnostics messages [s]', 1e-3, 1e6)),
+    'publisher_depth': (0, int_descriptor(
+        'Writer-side history of the command and state topics; subscribers keep their own '
+        '5000. 0 = the topic depth (lockstep bursts need it); in real time 200 avoids a ~2 ms '
+        'stall every ~760 samples of a deep reliable writer [samples]', 0, 100000,
+        read_only=True)),
+    'executor': executor_parameter(),
 }
 
 RUNTIME_GAINS = {
@@ -220,6 +228,7 @@ class ControllerNode(Node):
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        check_executor_name(str(self._values['executor']))
         self.settings = settings_from_parameters(self._values)
         self.sample_rate_hz = float(self._values['sample_rate_hz'])
         self.period_ns = int(round(1e9 / self.sample_rate_hz))
@@ -235,11 +244,13 @@ class ControllerNode(Node):
         self._watchdog_stamp_ns = 0
         self._samples_since_diag = 0
 
+        depth = int(self._values['publisher_depth'])
         self._pub_command = self.create_publisher(
-            contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+            contracts.COMMAND.msg_type, contracts.COMMAND.name,
+            contracts.qos_with_depth(contracts.COMMAND.qos, depth))
         self._pub_state = self.create_publisher(
             contracts.CONTROLLER_STATE.msg_type, contracts.CONTROLLER_STATE.name,
-            contracts.CONTROLLER_STATE.qos)
+            contracts.qos_with_depth(contracts.CONTROLLER_STATE.qos, depth))
         self._pub_diag = self.create_publisher(
             contracts.CONTROL_DIAGNOSTICS.msg_type, contracts.CONTROL_DIAGNOSTICS.name,
             contracts.CONTROL_DIAGNOSTICS.qos)
@@ -264,6 +275,14 @@ class ControllerNode(Node):
         self.create_subscription(
             contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
             contracts.MEASUREMENT.qos)
+        # The watchdog can trip at every hiccup of a real-time stream, and an rclpy log call
+        # costs 1-7 ms here: its messages go through LogThrottle (~10 us, at most one a
+        # second; the diagnostics count every trip). The line below also warms rclpy's own
+        # logging up, whose first call takes ~40 ms.
+        self._log = LogThrottle(self.get_logger(), 1.0)
+        self.get_logger().info(
+            f'law {self.settings.law} at {self.sample_rate_hz:g} Hz, watchdog after '
+            f'{stale} samples')
 
     # -- parameters ------------------------------------------------------------------------
     def on_validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -333,7 +352,7 @@ class ControllerNode(Node):
             self.watchdog_active = False
             self._zero_timer.cancel()
             self._slow_zero_timer.cancel()
-            self.get_logger().info('samples are back: control resumes')
+            self._log.info('watchdog back', 'samples are back: control resumes')
             self._publish_diagnostics(stamp_ns)
         step = self.controller.step(values[0], values[2])
         command = step.command_v
@@ -374,7 +393,8 @@ class ControllerNode(Node):
         self.watchdog_delay_s = time.monotonic() - self._last_valid_wall
         self._watchdog_stamp_ns = self._last_stamp_ns or 0
         stale = int(self._values['stale_after_samples'])
-        self.get_logger().warning(
+        self._log.warning(
+            'watchdog',
             f'no valid sample for {stale} sample periods: commanding 0 V until samples return')
         self._publish_zero(stale)
         self._publish_diagnostics(self._watchdog_stamp_ns)

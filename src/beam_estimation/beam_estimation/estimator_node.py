@@ -32,6 +32,7 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
+from beam_msgs_py.static_executor import check_executor_name, executor_parameter
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -54,6 +55,13 @@ COMMON_PARAMETERS: ParameterSpecs = {
         'command stamped before the sample)', read_only=True)),
     'diagnostics_period_s': (1.0, float_descriptor(
         'Sample time between diagnostics messages [s]', 1e-3, 1e6)),
+    'queue_depth': (0, int_descriptor(
+        'Samples the measurement and command subscriptions keep while the node is busy; '
+        '0 = the topic depth (5000: nothing is lost in lockstep). In real time a smaller '
+        'depth bounds how far behind an estimator can fall: when it is behind it loses the '
+        'oldest samples, which the gap policy bridges or restarts [samples]', 0, 100000,
+        read_only=True)),
+    'executor': executor_parameter(),
 }
 
 
@@ -77,6 +85,7 @@ class EstimatorNode(Node, ABC):
         self._parameter_specs = dict(COMMON_PARAMETERS, **extra_parameters)
         for name, (default, descriptor) in self._parameter_specs.items():
             self.declare_parameter(name, default, descriptor)
+        check_executor_name(str(self.get_parameter('executor').value))
         self.input_source = str(self.get_parameter('input_source').value)
         if self.input_source not in INPUT_SOURCES:
             raise ValueError(f"parameter 'input_source': choose one of {list(INPUT_SOURCES)}, "
@@ -104,15 +113,19 @@ class EstimatorNode(Node, ABC):
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
     def subscribe_inputs(self) -> None:
-        """Subscribe to the measurement and command topics. Subclasses call this last in
-        their ``__init__``, once their output publishers exist: a plant that waits for its
-        subscribers then never starts before the outputs can be recorded."""
+        """Subscribe to the measurement topic, and to the command topic with
+        ``input_source = command`` (only then: each command would otherwise wake the node
+        once more per sample for nothing). Subclasses call this last in their ``__init__``,
+        once their output publishers exist: a plant that waits for its subscribers then
+        never starts before the outputs can be recorded."""
+        depth = int(self.get_parameter('queue_depth').value)
         self.create_subscription(
             contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
-            contracts.MEASUREMENT.qos)
-        self.create_subscription(
-            contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
-            contracts.COMMAND.qos)
+            contracts.qos_with_depth(contracts.MEASUREMENT.qos, depth))
+        if self.input_source == 'command':
+            self.create_subscription(
+                contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
+                contracts.qos_with_depth(contracts.COMMAND.qos, depth))
 
     # -- to implement ----------------------------------------------------------------------
     @abstractmethod
@@ -170,9 +183,8 @@ class EstimatorNode(Node, ABC):
         except ValueError:
             self.gate.counts['non_finite'] += 1
             return
-        if self.input_source == 'command':
-            self._commands.append((stamp_ns, float(values[0])))
-            del self._commands[:-64]
+        self._commands.append((stamp_ns, float(values[0])))
+        del self._commands[:-64]
 
     def _input_before(self, stamp_ns: int) -> float:
         held = 0.0

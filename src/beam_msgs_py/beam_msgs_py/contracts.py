@@ -251,6 +251,31 @@ def stamp_to_ns(stamp: object) -> int:
     return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)  # type: ignore
 
 
+#: Writer-side depth for per-sample topics in real-time runs (:func:`qos_with_depth`).
+REALTIME_PUBLISHER_DEPTH = 200
+
+
+def qos_with_depth(qos: QoSProfile, depth: int) -> QoSProfile:
+    """``qos`` with a KEEP_LAST history of ``depth`` (``qos`` itself for ``depth`` <= 0 or a
+    KEEP_ALL profile).
+
+    Depth is not part of QoS compatibility, so one side can change it alone:
+
+    - a publisher: a reliable writer's history only has to cover the samples its readers
+      have not acknowledged yet, and one of 5000 costs Fast DDS ~2 ms every ~760 samples
+      (it walks the history per acknowledgement), a deadline miss at 800 Hz; in real time
+      :data:`REALTIME_PUBLISHER_DEPTH` is enough. In lockstep, bursts can outrun a starved
+      reader thread, so keep the full depth there;
+    - a subscription: a consumer that is not in the loop (an estimator) and falls behind
+      in real time keeps at most ``depth`` waiting samples and loses the oldest, instead of
+      a backlog of up to 5000 that delays every output by seconds.
+    """
+    if depth <= 0 or qos.history != HistoryPolicy.KEEP_LAST:
+        return qos
+    return QoSProfile(history=qos.history, depth=int(depth), reliability=qos.reliability,
+                      durability=qos.durability)
+
+
 def sample_stamp_ns(index: int, sample_rate_hz: float) -> int:
     """Stamp of sample ``index`` at ``sample_rate_hz``: round(k / f_s) in ns, from t = 0."""
     return int(round(index * NANOSECONDS_PER_SECOND / sample_rate_hz))

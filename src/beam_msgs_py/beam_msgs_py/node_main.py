@@ -13,6 +13,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from beam_msgs_py.static_executor import spin_with_parameter
+
 #: Exceptions that mean "bad configuration" when raised while a node is built.
 CONFIGURATION_ERRORS = (
     ValueError, KeyError, FileExistsError,
@@ -23,8 +25,10 @@ CONFIGURATION_ERRORS = (
 
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None,
              spin: Callable[[Node], Any] | None = None) -> int:
-    """Build the node with ``factory`` and spin it (``rclpy.spin`` unless ``spin`` is given)
-    until SIGINT or external shutdown; returns the process exit code."""
+    """Build the node with ``factory`` and spin it until SIGINT or external shutdown; returns
+    the process exit code. ``spin`` defaults to
+    :func:`beam_msgs_py.static_executor.spin_with_parameter` for a node with an ``executor``
+    parameter, else ``rclpy.spin``."""
     rclpy.init(args=args)
     node = None
     try:
@@ -33,7 +37,9 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         except CONFIGURATION_ERRORS as error:
             sys.stderr.write(f'{name}: invalid configuration: {error}\n')
             return 2
-        (spin or rclpy.spin)(node)
+        if spin is None:
+            spin = spin_with_parameter if node.has_parameter('executor') else rclpy.spin
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as error:  # noqa: BLE001 - only a race with shutdown is forgiven

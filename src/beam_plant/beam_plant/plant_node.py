@@ -9,6 +9,10 @@ stamped t_k, and /clock = t_k. Two scheduling modes:
 - ``realtime``: a steady-clock timer at the sample rate steps the model with the latest
   command; a sample whose command had not arrived by the next tick is a deadline miss.
 
+With ``latency_log_path`` set, the node also times each sample -> command round trip (the
+command for t_k taken here minus the measurement of t_k published), logs p50/p99/max at
+the end and writes the per-sample record to that file (see :meth:`PlantNode.write_latency`).
+
 Run: ``ros2 run beam_plant plant --ros-args -p model:=fd -p nodes:=10`` or
 ``python -m beam_plant.plant_node --ros-args ...``.
 """
@@ -16,11 +20,13 @@ Run: ``ros2 run beam_plant plant --ros-args -p model:=fd -p nodes:=10`` or
 from __future__ import annotations
 
 from dataclasses import fields
+import gc
 import sys
 import time
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import (
     float_descriptor,
@@ -29,10 +35,14 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
+from beam_msgs_py.static_executor import (
+    check_executor_name,
+    executor_parameter,
+    make_executor,
+)
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -124,6 +134,17 @@ PARAMETERS: ParameterSpecs = {
         'subset for large FD models) [-]', 1, 10000)),
     'diagnostics_period_s': (1.0, float_descriptor(
         'Simulated time between diagnostics [s]', 1e-3, 1e6)),
+    'publisher_depth': (-1, int_descriptor(
+        'Writer-side history of the per-sample topics (measurement, true output and state); '
+        'subscribers keep their own 5000. -1 = 200 in realtime mode (a deep reliable writer '
+        'stalls ~2 ms every ~760 samples) and the topic depth in lockstep; 0 = the topic '
+        'depth [samples]', -1, 100000)),
+    'executor': executor_parameter(),
+    'latency_log_path': ('', text_descriptor(
+        'Record each sample -> command latency (command for t_k taken here minus the '
+        'measurement of t_k published) and, with the deadline scheduler, how late each sample '
+        'went out; at the end log p50/p99/max and save an (N, 2) .npy of [latency, lateness] '
+        '[us] to this path (NaN = never answered); empty = off')),
 }
 
 
@@ -145,6 +166,7 @@ class PlantNode(Node):
             self.declare_parameter(name, default, descriptor)
         self._check_choice('mode', MODES)
         self._check_choice('realtime_scheduler', SCHEDULERS)
+        check_executor_name(str(self.get_parameter('executor').value))
         try:
             self.config = PlantConfig(**{
                 f.name: self.get_parameter(f.name).value for f in fields(PlantConfig)})
@@ -176,13 +198,28 @@ class PlantNode(Node):
         self._diag_every = max(1, int(round(
             float(self.get_parameter('diagnostics_period_s').value)
             * self.config.sample_rate_hz)))
+        # Warnings per command, at most one a second, skipped ones costing nothing.
+        self._log = LogThrottle(self.get_logger(), 1.0)
+        self.latency_log_path = str(self.get_parameter('latency_log_path').value)
+        self._due_ns = -1
+        if self.latency_log_path:
+            capacity = (int(self.duration_s * self.config.sample_rate_hz) + 2
+                        if self.duration_s > 0.0 else 1 << 16)
+            # Monotonic [ns] per sample: measurement published, command taken, due time.
+            self._latency_record = np.full((capacity, 3), -1, dtype=np.int64)
 
+        depth = int(self.get_parameter('publisher_depth').value)
+        if depth < 0:
+            depth = contracts.REALTIME_PUBLISHER_DEPTH if self.mode == 'realtime' else 0
         self._pub_measurement = self.create_publisher(
-            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, contracts.MEASUREMENT.qos)
+            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
+            contracts.qos_with_depth(contracts.MEASUREMENT.qos, depth))
         self._pub_output = self.create_publisher(
-            contracts.TRUE_OUTPUT.msg_type, contracts.TRUE_OUTPUT.name, contracts.TRUE_OUTPUT.qos)
+            contracts.TRUE_OUTPUT.msg_type, contracts.TRUE_OUTPUT.name,
+            contracts.qos_with_depth(contracts.TRUE_OUTPUT.qos, depth))
         self._pub_state = self.create_publisher(
-            contracts.TRUE_STATE.msg_type, contracts.TRUE_STATE.name, contracts.TRUE_STATE.qos)
+            contracts.TRUE_STATE.msg_type, contracts.TRUE_STATE.name,
+            contracts.qos_with_depth(contracts.TRUE_STATE.qos, depth))
         self._pub_modal = self.create_publisher(
             contracts.TRUE_MODAL.msg_type, contracts.TRUE_MODAL.name, contracts.TRUE_MODAL.qos)
         self._pub_clock = self.create_publisher(
@@ -318,22 +355,24 @@ class PlantNode(Node):
 
     def on_command(self, msg: Any) -> None:
         """Store (realtime) or apply (lockstep) a command."""
+        arrived_ns = time.monotonic_ns()
         try:
             stamp_ns, values = contracts.COMMAND.decode(msg)
         except ValueError as error:
             self.counters['rejected_commands'] += 1
-            self.get_logger().warning(f'command rejected, last one held: {error}',
-                                      throttle_duration_sec=1.0)
+            self._log.warning('invalid command', f'command rejected, last one held: {error}')
             return
         current = self.simulation.stamp_ns()
+        if self.latency_log_path and stamp_ns <= current:
+            self._record_command(stamp_ns, arrived_ns)
         if stamp_ns < current or self.done:
             self.counters['late_commands'] += 1
             return
         if stamp_ns > current:
             self.counters['rejected_commands'] += 1
-            self.get_logger().warning(
-                f'command stamped {stamp_ns} ns is ahead of sample {current} ns; ignored',
-                throttle_duration_sec=1.0)
+            self._log.warning(
+                'command ahead',
+                f'command stamped {stamp_ns} ns is ahead of sample {current} ns; ignored')
             return
         self._command_v = float(values[0])
         self._command_stamp_ns = stamp_ns
@@ -384,6 +423,7 @@ class PlantNode(Node):
                 executor.spin_once(timeout_sec=0.05)
                 continue
             if now >= self._next_tick:
+                self._due_ns = int(self._next_tick * 1e9)
                 self.on_realtime_tick()
                 self._next_tick += self.config.sample_period_s
                 if now - self._next_tick > self.config.sample_period_s:
@@ -417,6 +457,11 @@ class PlantNode(Node):
             return
         sample = sim.sample()
         stamp = sample.stamp_ns
+        lockstep = self.mode == 'lockstep'
+        if not lockstep:
+            # Realtime: the sample is due now, and its reply is only taken at the next spin,
+            # so the measurement goes out first; the other topics cost the controller nothing.
+            self._publish_measurement(sample)
         self._pub_clock.publish(contracts.clock_message(stamp))
         self._pub_output.publish(self._write_output(stamp, sample.true))
         rows = sim.simulator.state_rows(self._truth_rows)
@@ -426,10 +471,16 @@ class PlantNode(Node):
         self.counters['samples'] += 1
         if sample.index % self._diag_every == 0:
             self._publish_diagnostics(stamp)
-        if self.mode == 'lockstep':
+        if lockstep:
             self._timeout_timer.reset()
-        # The measurement goes last, so that a fast reply never overtakes the other topics.
-        self._pub_measurement.publish(self._write_measurement(stamp, sample.measured))
+            # The measurement goes last, so that a fast reply never overtakes the other topics.
+            self._publish_measurement(sample)
+
+    def _publish_measurement(self, sample: Any) -> None:
+        message = self._write_measurement(sample.stamp_ns, sample.measured)
+        if self.latency_log_path:
+            self._record_publish(sample.index)
+        self._pub_measurement.publish(message)
 
     def _finish(self) -> None:
         self.done = True
@@ -438,7 +489,48 @@ class PlantNode(Node):
         elif self._tick_timer is not None:
             self._tick_timer.cancel()
         self._publish_diagnostics(self.simulation.stamp_ns(self.simulation.index - 1))
-        self.get_logger().info(f'finished: {self.summary()}')
+        latency = ''
+        if self.latency_log_path:
+            latency = f', {self.write_latency(self.latency_log_path)}'
+        self.get_logger().info(f'finished: {self.summary()}{latency}')
+
+    # -- latency record ---------------------------------------------------------------------
+    def _record_publish(self, index: int) -> None:
+        record = self._latency_record
+        if index >= record.shape[0]:
+            grown = np.full((2 * record.shape[0], 3), -1, dtype=np.int64)
+            grown[:record.shape[0]] = record
+            self._latency_record = record = grown
+        record[index, 0] = time.monotonic_ns()
+        record[index, 2] = self._due_ns
+
+    def _record_command(self, stamp_ns: int, arrived_ns: int) -> None:
+        index = int(round(stamp_ns * self.config.sample_rate_hz * 1e-9))
+        record = self._latency_record
+        if (index < record.shape[0] and record[index, 1] < 0
+                and self.simulation.stamp_ns(index) == stamp_ns):
+            record[index, 1] = arrived_ns
+
+    def latency_us(self) -> np.ndarray:
+        """(N, 2) per published sample: [sample -> command latency, lateness of the
+        publication after its due time (deadline scheduler only)] [us]; NaN where unknown
+        (no command came, or no due time)."""
+        published, arrived, due = self._latency_record[:self.counters['samples']].T
+        latency = np.where(arrived >= 0, (arrived - published) * 1e-3, np.nan)
+        lateness = np.where(due >= 0, (published - due) * 1e-3, np.nan)
+        return np.column_stack([latency, lateness])
+
+    def write_latency(self, path: str) -> str:
+        """Save :meth:`latency_us` to ``path`` (.npy) and return its summary as text."""
+        table = self.latency_us()
+        np.save(path, table)
+        latency = table[:, 0]
+        answered = latency[np.isfinite(latency)]
+        if answered.size == 0:
+            return f'latency_us none answered ({path})'
+        p50, p99 = np.percentile(answered, [50, 99])
+        return (f'latency_us p50 {p50:.0f} p99 {p99:.0f} max {answered.max():.0f} '
+                f'unanswered {latency.size - answered.size} ({path})')
 
     def wall_rate(self) -> tuple[float, float]:
         """(wall time since sample 0 [s], samples per wall second)."""
@@ -473,10 +565,17 @@ class PlantNode(Node):
 
 
 def spin_plant(node: PlantNode) -> None:
-    """Run the plant with its own loop (see :meth:`PlantNode.run`)."""
-    executor = SingleThreadedExecutor()
+    """Run the plant with its own loop (see :meth:`PlantNode.run`) in the executor its
+    ``executor`` parameter names."""
+    executor = make_executor(str(node.get_parameter('executor').value), node.context)
     executor.add_node(node)
-    node.run(executor)
+    # A full collection of the objects the imports and the node made takes 20-60 ms here,
+    # a stall of dozens of samples; frozen, they are never traversed again.
+    gc.freeze()
+    try:
+        node.run(executor)
+    finally:
+        executor.shutdown()
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -1,0 +1,331 @@
+"""A single-threaded executor that keeps its wait set and runs callbacks directly.
+
+rclpy's ``SingleThreadedExecutor`` rebuilds its list of entities and its wait set on every
+wake-up, wraps each callback in a ``Task``, and triggers its own guard condition twice per
+callback, which wakes it again at once. For a node that answers every sample at 800 Hz that
+is most of its CPU: on this project's 2-core machine a node that takes a JointState and
+publishes one back used about 640 us of CPU per sample under ``SingleThreadedExecutor``
+and about 300 us under this one (bench/bench_closed_loop_realtime.py has the loop figures).
+
+:class:`StaticExecutor` collects the entities of its nodes once (again only after it is
+woken because a node was added or removed or created or destroyed an entity, as rclpy
+does for every such change), keeps their handles open between waits, and calls each ready
+callback in place. It runs subscriptions, timers, services, clients, guard conditions and
+waitables (the QoS event handlers), and tasks from :meth:`create_task`; callbacks run one at
+a time, so callback groups have no effect. It is a drop-in for ``spin``, ``spin_once`` and
+``spin_until_future_complete``. Entities destroyed while it holds them are destroyed when it
+lets them go: at its next wake-up, at the end of :meth:`spin`, or at :meth:`shutdown`.
+"""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+import gc
+import inspect
+from typing import Any
+
+from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
+from rclpy.utilities import timeout_sec_to_nsec
+from rclpy.waitable import NumberOfEntities
+
+from beam_msgs_py.params import text_descriptor
+
+
+class _Plan:
+    """The entities of one wait set, their handles held open, and pointer -> entity maps."""
+
+    def __init__(self, executor: StaticExecutor) -> None:
+        self.stack = ExitStack()
+        self.subscriptions: dict[int, Subscription] = {}
+        self.timers: dict[int, Any] = {}
+        self.clients: dict[int, Any] = {}
+        self.services: dict[int, Any] = {}
+        self.guards: dict[int, Any] = {}
+        self.waitables: list[Any] = []
+        nodes = executor.get_nodes()
+        try:
+            self._collect(executor, nodes)
+        except BaseException:
+            self.stack.close()
+            raise
+
+    def _hold(self, handle: Any) -> bool:
+        try:
+            self.stack.enter_context(handle)
+        except InvalidHandle:
+            return False
+        return True
+
+    def _collect(self, executor: StaticExecutor, nodes: list[Any]) -> None:
+        count = NumberOfEntities()
+        for node in nodes:
+            for kind, entities in (('subscriptions', node.subscriptions),
+                                   ('timers', node.timers), ('clients', node.clients),
+                                   ('services', node.services), ('guards', node.guards)):
+                table = getattr(self, kind)
+                for entity in entities:
+                    if self._hold(entity.handle):
+                        table[entity.handle.pointer] = entity
+            for waitable in node.waitables:
+                if self._hold(waitable):
+                    self.waitables.append(waitable)
+                    count += waitable.get_num_entities()
+        for guard in (executor._guard, executor._sigint_gc):
+            if guard is not None and self._hold(guard.handle):
+                self.guards[guard.handle.pointer] = guard
+        self.stack.enter_context(executor.context.handle)
+        self.wait_set = _rclpy.WaitSet(
+            count.num_subscriptions + len(self.subscriptions),
+            count.num_guard_conditions + len(self.guards),
+            count.num_timers + len(self.timers),
+            count.num_clients + len(self.clients),
+            count.num_services + len(self.services),
+            count.num_events,
+            executor.context.handle)
+        self.entries = (
+            [(self.wait_set.add_subscription, e.handle) for e in self.subscriptions.values()]
+            + [(self.wait_set.add_guard_condition, e.handle) for e in self.guards.values()]
+            + [(self.wait_set.add_timer, e.handle) for e in self.timers.values()]
+            + [(self.wait_set.add_client, e.handle) for e in self.clients.values()]
+            + [(self.wait_set.add_service, e.handle) for e in self.services.values()])
+        self.rebuild_pointer = executor._guard.handle.pointer
+
+    def release(self) -> None:
+        self.stack.close()
+
+
+class StaticExecutor(Executor):
+    """Single-threaded executor with a kept wait set (see the module docstring).
+
+    Parameters
+    ----------
+    context : rclpy.context.Context, optional
+        The default context if not given.
+    """
+
+    def __init__(self, *, context: Context | None = None) -> None:
+        super().__init__(context=context)
+        self._plan: _Plan | None = None
+
+    # -- Executor API ----------------------------------------------------------------------
+    def spin(self) -> None:
+        """Run callbacks until the context or the executor shuts down."""
+        try:
+            while self._context.ok() and not self._is_shutdown:
+                self.spin_once()
+        finally:
+            self._release()
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """Wait up to ``timeout_sec`` (None: forever) for work and run everything ready.
+
+        Raises
+        ------
+        ExternalShutdownException
+            The context was shut down (as rclpy's executors do).
+        """
+        if self._tasks:
+            self._run_tasks()
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        plan = self._plan
+        if plan is None:
+            plan = self._plan = _Plan(self)
+        wait_set = plan.wait_set
+        wait_set.clear_entities()
+        for add, handle in plan.entries:
+            add(handle)
+        for waitable in plan.waitables:
+            waitable.add_to_wait_set(wait_set)
+        wait_set.wait(timeout_sec_to_nsec(timeout_sec))
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        self._dispatch(plan, wait_set)
+
+    def spin_once_until_future_complete(self, future: Any,
+                                        timeout_sec: float | None = None) -> None:
+        """As :meth:`spin_once` (``future`` is checked by the caller)."""
+        self.spin_once(timeout_sec)
+
+    def spin_until_future_complete(self, future: Any, timeout_sec: float | None = None) -> None:
+        """Run callbacks until ``future`` is done, or ``timeout_sec`` passes."""
+        clock = self._clock
+        limit = None
+        if timeout_sec is not None and timeout_sec >= 0:
+            limit = clock.now().nanoseconds + timeout_sec_to_nsec(timeout_sec)
+        while self._context.ok() and not self._is_shutdown and not future.done():
+            if limit is None:
+                self.spin_once()
+                continue
+            remaining = limit - clock.now().nanoseconds
+            if remaining <= 0:
+                return
+            self.spin_once(remaining * 1e-9)
+
+    def shutdown(self, timeout_sec: float | None = None) -> bool:
+        """Stop, and let go of every entity held."""
+        self._release()
+        return super().shutdown(timeout_sec)
+
+    # -- internals -------------------------------------------------------------------------
+    def _release(self) -> None:
+        plan, self._plan = self._plan, None
+        if plan is not None:
+            plan.release()
+
+    def _run_tasks(self) -> None:
+        with self._tasks_lock:
+            tasks = [task for task, _, _ in self._tasks]
+        for task in tasks:
+            if not task.executing() and not task.done():
+                task()
+        with self._tasks_lock:
+            self._tasks = [entry for entry in self._tasks
+                           if not entry[0].done() and not entry[0].cancelled()]
+
+    def _call(self, callback: Any, *args: Any) -> Any:
+        result = callback(*args)
+        if inspect.iscoroutine(result):
+            self.create_task(result)
+            return None
+        return result
+
+    def _dispatch(self, plan: _Plan, wait_set: Any) -> None:
+        rebuild = False
+        for pointer in wait_set.get_ready_entities('guard_condition'):
+            if pointer == plan.rebuild_pointer:
+                rebuild = True
+                continue
+            guard = plan.guards.get(pointer)
+            if guard is not None and guard.callback is not None:
+                self._call(guard.callback)
+        for pointer in wait_set.get_ready_entities('timer'):
+            timer = plan.timers.get(pointer)
+            if timer is not None and timer.handle.is_timer_ready():
+                timer.handle.call_timer()
+                self._call(timer.callback)
+        for pointer in wait_set.get_ready_entities('subscription'):
+            subscription = plan.subscriptions.get(pointer)
+            if subscription is None:
+                continue
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if taken is None:
+                continue
+            if subscription._callback_type is Subscription.CallbackType.MessageOnly:
+                self._call(subscription.callback, taken[0])
+            else:
+                self._call(subscription.callback, *taken)
+        for pointer in wait_set.get_ready_entities('service'):
+            service = plan.services.get(pointer)
+            if service is None:
+                continue
+            request, header = service.handle.service_take_request(service.srv_type.Request)
+            if header is not None:
+                response = self._call(service.callback, request, service.srv_type.Response())
+                if response is not None:
+                    service.send_response(response, header)
+        for pointer in wait_set.get_ready_entities('client'):
+            client = plan.clients.get(pointer)
+            if client is None:
+                continue
+            header, response = client.handle.take_response(client.srv_type.Response)
+            if header is None:
+                continue
+            try:
+                future = client.get_pending_request(header.request_id.sequence_number)
+            except KeyError:
+                continue        # the request was cancelled
+            future._set_executor(self)
+            future.set_result(response)
+        for waitable in plan.waitables:
+            if waitable.is_ready(wait_set):
+                execution = waitable.execute(waitable.take_data())
+                if inspect.iscoroutine(execution):
+                    try:
+                        execution.send(None)
+                    except StopIteration:
+                        pass
+                    else:
+                        self.create_task(execution)
+        if rebuild:
+            self._release()
+
+
+def spin(node: Any, executor: StaticExecutor | None = None) -> None:
+    """``rclpy.spin`` in a :class:`StaticExecutor`: spin ``node`` until shutdown.
+
+    Before spinning it freezes the garbage collector's view of every object that exists
+    (``gc.freeze()``): a full collection of what the imports and the node made takes 20-60
+    ms on this project's machine, a stall of dozens of samples, and frozen objects are never
+    traversed again.
+    """
+    executor = executor if executor is not None else StaticExecutor(context=node.context)
+    executor.add_node(node)
+    gc.freeze()
+    try:
+        executor.spin()
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
+#: Executors a node can spin in (the ``executor`` parameter of the per-sample nodes):
+#: 'static' (:class:`StaticExecutor`), 'single' (rclpy's SingleThreadedExecutor) and 'multi'
+#: (its MultiThreadedExecutor, two threads). rclpy's EventsExecutor is not offered: with the
+#: Jazzy wheels it took no messages and spun at 100 % CPU
+#: (bench/bench_closed_loop_realtime.py).
+EXECUTOR_NAMES = ('static', 'single', 'multi')
+
+
+def executor_parameter() -> tuple[str, Any]:
+    """``(default, descriptor)`` of the read-only ``executor`` parameter."""
+    return ('static', text_descriptor(
+        "Executor of the process: 'static' (beam_msgs_py.static_executor: a kept wait set, "
+        "about half the CPU per sample), 'single' (rclpy's SingleThreadedExecutor) or "
+        "'multi' (its MultiThreadedExecutor, 2 threads)", read_only=True))
+
+
+def check_executor_name(name: str) -> str:
+    """``name`` if it is one of :data:`EXECUTOR_NAMES`, else ValueError naming the parameter."""
+    if name not in EXECUTOR_NAMES:
+        raise ValueError(f"parameter 'executor': choose one of {list(EXECUTOR_NAMES)}, "
+                         f'got {name!r}')
+    return name
+
+
+def make_executor(name: str, context: Context | None = None) -> Executor:
+    """The executor called ``name`` (see :data:`EXECUTOR_NAMES`)."""
+    check_executor_name(name)
+    if name == 'static':
+        return StaticExecutor(context=context)
+    if name == 'single':
+        return SingleThreadedExecutor(context=context)
+    return MultiThreadedExecutor(num_threads=2, context=context)
+
+
+def spin_with_parameter(node: Any) -> None:
+    """Spin ``node`` until shutdown in the executor its ``executor`` parameter names
+    ('static' if it has none), after ``gc.freeze()`` (see :func:`spin`)."""
+    name = (str(node.get_parameter('executor').value) if node.has_parameter('executor')
+            else 'static')
+    executor = make_executor(name, node.context)
+    executor.add_node(node)
+    gc.freeze()
+    try:
+        executor.spin()
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()

@@ -1,0 +1,103 @@
+"""StaticExecutor: the callbacks rclpy's executors run, run the same way, with a kept wait set."""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+from beam_msgs_py.static_executor import StaticExecutor
+import pytest
+from rcl_interfaces.srv import GetParameters
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+
+def spin_until(executor: StaticExecutor, condition: Callable[[], bool],
+               timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.01)
+    return True
+
+
+def test_subscription_timer_and_late_entities(ros_context: object) -> None:
+    node = Node('static_executor_test', context=ros_context)
+    received: list[float] = []
+    node.create_subscription(Float64, '/static_executor/in', lambda m: received.append(m.data),
+                             100)
+    publisher = node.create_publisher(Float64, '/static_executor/in', 100)
+    ticks: list[float] = []
+    node.create_timer(0.005, lambda: ticks.append(time.monotonic()))
+    executor = StaticExecutor(context=ros_context)
+    executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1)
+        for k in range(20):
+            publisher.publish(Float64(data=float(k)))
+        assert spin_until(executor, lambda: len(received) == 20 and len(ticks) >= 5)
+        assert received == [float(k) for k in range(20)]
+        # An entity created while the executor holds the others is picked up.
+        late: list[float] = []
+        node.create_subscription(Float64, '/static_executor/late', lambda m: late.append(
+            m.data), 10)
+        late_publisher = node.create_publisher(Float64, '/static_executor/late', 10)
+        assert spin_until(executor, lambda: late_publisher.get_subscription_count() >= 1)
+        late_publisher.publish(Float64(data=7.0))
+        assert spin_until(executor, lambda: late == [7.0])
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_services_clients_and_coroutines(ros_context: object) -> None:
+    server = Node('static_executor_server', context=ros_context)
+    server.declare_parameter('gain', 3.5)
+    client_node = Node('static_executor_client', context=ros_context)
+    client = client_node.create_client(GetParameters, '/static_executor_server/get_parameters')
+    done: list[float] = []
+
+    async def on_message(msg: Float64) -> None:
+        done.append(msg.data)
+
+    client_node.create_subscription(Float64, '/static_executor/async', on_message, 10)
+    publisher = server.create_publisher(Float64, '/static_executor/async', 10)
+    executor = StaticExecutor(context=ros_context)
+    executor.add_node(server)
+    executor.add_node(client_node)
+    try:
+        assert spin_until(executor, client.service_is_ready)
+        future = client.call_async(GetParameters.Request(names=['gain']))
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done()
+        assert future.result().values[0].double_value == 3.5
+        assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1)
+        publisher.publish(Float64(data=2.0))
+        assert spin_until(executor, lambda: done == [2.0])
+    finally:
+        executor.shutdown()
+        client_node.destroy_node()
+        server.destroy_node()
+
+
+def test_spin_ends_on_context_shutdown() -> None:
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    node = Node('static_executor_shutdown', context=context)
+    executor = StaticExecutor(context=context)
+    executor.add_node(node)
+    node.create_timer(0.01, lambda: rclpy.shutdown(context=context))
+    try:
+        executor.spin()             # returns, as rclpy's executors do
+        with pytest.raises(ExternalShutdownException):
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert not context.ok()
