@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from beam_control import controller_node
+from beam_control import controller_node, excitation_node
 from beam_estimation import (
     differentiator_node,
     multi_mode_node,
@@ -32,6 +32,7 @@ SECTIONS = {
     'unknown-dynamics-parameters': lambda: markdown_parameter_table(
         unknown_dynamics_node.PARAMETERS),
     'controller-parameters': controller_node.parameter_table,
+    'excitation-parameters': lambda: markdown_parameter_table(excitation_node.PARAMETERS),
 }
 
 

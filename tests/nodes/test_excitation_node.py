@@ -64,3 +64,39 @@ def test_excitation_answers_each_sample(ros_context: object, mode: str) -> None:
     if mode == 'add':
         expected = expected + 0.5 * np.arange(200)
     assert_allclose(values, expected, rtol=0, atol=1e-12)
+
+
+def test_excitation_commands_stay_within_the_actuator_limits(ros_context: object) -> None:
+    """add mode: a controller near the top of the range plus a 50 V square wave is clipped
+    to voltage_max_v, and a replace-mode signal beyond voltage_min_v to that limit."""
+    node = ExcitationNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='add'), Parameter('amplitude_v', value=50.0),
+        Parameter('waveform', value='square'), Parameter('frequency_hz', value=7.0),
+        Parameter('voltage_min_v', value=-20.0), Parameter('voltage_max_v', value=220.0)])
+    bench = Bench(context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(bench)
+    period = contracts.sample_stamp_ns(1, 800.0)
+    try:
+        assert spin_until(executor, lambda: bench.ctrl.get_subscription_count() >= 1, 10.0)
+        for k in range(120):
+            bench.ctrl.publish(contracts.CONTROLLER_COMMAND.encode(k * period, [200.0]))
+            assert spin_until(executor, lambda: len(bench.commands) > k, 10.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        bench.destroy_node()
+    values = np.array([v for _, v in bench.commands])
+    raw = 200.0 + Excitation('square', 50.0, 7.0).batch(np.arange(120) * period * 1e-9)
+    print(f'requested {raw.min():.0f}..{raw.max():.0f} V, sent {values.min():.0f}..'
+          f'{values.max():.0f} V, {node.clipped} clipped')
+    assert raw.max() > 220.0 and values.max() == 220.0
+    assert_allclose(values, np.clip(raw, -20.0, 220.0), rtol=0, atol=1e-12)
+    assert node.clipped == int((raw > 220.0).sum()) > 0
+
+
+def test_excitation_refuses_inverted_limits(ros_context: object) -> None:
+    with pytest.raises(ValueError, match="'voltage_min_v'"):
+        ExcitationNode(context=ros_context, parameter_overrides=[
+            Parameter('voltage_min_v', value=10.0), Parameter('voltage_max_v', value=-10.0)])

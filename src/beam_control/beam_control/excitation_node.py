@@ -6,6 +6,11 @@ on ``/beam/command``. ``mode = add``: a controller publishes on ``/beam/control/
 ``/beam/command`` as soon as the controller's answer to that sample arrives. The time is
 the sample's stamp, so runs are reproducible.
 
+Every command it publishes goes through an :class:`~beam_control.actuator.ActuatorGuard`
+(``voltage_min_v``, ``voltage_max_v``, ``slew_rate_v_per_s``, the controller's defaults):
+the sum of a controller's command and the excitation is clipped like any command, and a
+non-finite value (which the topic contracts already refuse) would go out as 0 V.
+
 Run: ``ros2 run beam_control excitation --ros-args -p waveform:=square -p amplitude_v:=0.1``
 or ``python -m beam_control.excitation_node``.
 """
@@ -20,6 +25,7 @@ from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
 from rclpy.node import Node
 
+from beam_control.actuator import ActuatorGuard, ActuatorLimits
 from beam_control.excitation import Excitation, WAVEFORMS
 
 MODES = ('replace', 'add')
@@ -43,7 +49,17 @@ PARAMETERS = {
     'mode': ('replace', text_descriptor(
         "'replace' (answer each sample with the excitation) or 'add' (controller command "
         'from /beam/control/command plus the excitation)', read_only=True)),
+    'voltage_min_v': (-100.0, float_descriptor(
+        'Lowest command [V] (thesis Ch. 5: -100 V)', -1e4, 1e4, read_only=True)),
+    'voltage_max_v': (250.0, float_descriptor(
+        'Highest command [V] (thesis Ch. 5: +250 V)', -1e4, 1e4, read_only=True)),
+    'slew_rate_v_per_s': (0.0, float_descriptor(
+        'Largest command change per second, 0 = no limit [V/s]', 0.0, 1e9, read_only=True)),
+    'sample_rate_hz': (800.0, float_descriptor(
+        'Sample rate f_s, for the slew limit per sample [Hz]', 1.0, 1e6, read_only=True)),
 }
+
+LIMIT_PARAMETERS = ('voltage_min_v', 'voltage_max_v', 'slew_rate_v_per_s', 'sample_rate_hz')
 
 
 class ExcitationNode(Node):
@@ -57,12 +73,21 @@ class ExcitationNode(Node):
         self.mode = str(values.pop('mode'))
         if self.mode not in MODES:
             raise ValueError(f"parameter 'mode': choose one of {list(MODES)}, got {self.mode!r}")
+        limits = {name: float(values.pop(name)) for name in LIMIT_PARAMETERS}
+        try:
+            self.guard = ActuatorGuard(ActuatorLimits(
+                voltage_min_v=limits['voltage_min_v'], voltage_max_v=limits['voltage_max_v'],
+                slew_rate_v_per_s=limits['slew_rate_v_per_s']), 1.0 / limits['sample_rate_hz'])
+        except ValueError as error:
+            raise ValueError(f"parameters 'voltage_min_v', 'voltage_max_v', "
+                             f"'slew_rate_v_per_s': {error}") from None
         try:
             self.signal = Excitation(**values)
         except ValueError as error:
             raise ValueError(f'excitation parameters: {error}') from None
         self.published = 0
         self.rejected = 0
+        self.clipped = 0
         self._pub = self.create_publisher(
             contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
         self._write = contracts.COMMAND.writer()
@@ -93,7 +118,12 @@ class ExcitationNode(Node):
         self._publish(stamp_ns, float(values[0]))
 
     def _publish(self, stamp_ns: int, base_v: float) -> None:
-        value = base_v + self.signal.step(stamp_ns * 1e-9)
+        value = self.guard.step(base_v + self.signal.step(stamp_ns * 1e-9))
+        if self.guard.saturated:
+            self.clipped += 1
+            self.get_logger().warning(
+                f'command clipped to the actuator limits ({self.clipped} so far)',
+                throttle_duration_sec=5.0)
         self._pub.publish(self._write(stamp_ns, [value]))
         self.published += 1
 
