@@ -95,6 +95,8 @@ class Variant:
         ``queue_depth`` of the estimator nodes: 0 (their default) keeps the topics' 5000
         samples; N > 0 keeps N, so that an estimator that falls behind drops old samples
         instead of holding a backlog of up to 5000.
+    estimator_wake_s : float
+        ``wake_period_s`` of the estimator nodes (0, their default: wake for each sample).
     controller_executor : str
         The controller's ``executor`` when it differs from the plant's: 'multi' (rclpy's
         MultiThreadedExecutor, two threads).
@@ -110,6 +112,7 @@ class Variant:
     affinity: dict[str, set[int]] = field(default_factory=dict)
     estimator_executor: str = 'static'
     estimator_queue: int = 0
+    estimator_wake_s: float = 0.0
     controller_executor: str = ''
     publisher_depth: int = 200
 
@@ -135,6 +138,9 @@ VARIANTS = {
                                       estimator_executor='single'),
     'multi_fifo': Variant('as static_fifo, the controller in rclpy MultiThreadedExecutor '
                           '(2 threads)', loop_priority=50, controller_executor='multi'),
+    'static_fifo_batched': Variant('as static_fifo, the estimators waking every 10 ms '
+                                   '(wake_period_s 0.01) for the samples that came',
+                                   loop_priority=50, estimator_wake_s=0.01),
     'static_fifo_shallow': Variant('as static_fifo, the estimators with queue_depth 100 '
                                    '(they drop samples when behind)', loop_priority=50,
                                    estimator_queue=100),
@@ -288,7 +294,8 @@ def run_case(rate_hz: float, duration_s: float, plant: str, estimators: bool,
               + extra_controller)]
     if estimators:
         estimator_args = ['-p', f'executor:={variant.estimator_executor}',
-                          '-p', f'queue_depth:={variant.estimator_queue}']
+                          '-p', f'queue_depth:={variant.estimator_queue}',
+                          '-p', f'wake_period_s:={variant.estimator_wake_s}']
         specs += [(name, 'estimators', module, extra + rate + estimator_args)
                   for name, module, extra in ESTIMATORS]
     latency_path = workdir / f'latency_{plant}_{rate_hz:g}.npy'

@@ -101,3 +101,32 @@ def test_spin_ends_on_context_shutdown() -> None:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     assert not context.ok()
+
+
+def test_wake_period_takes_a_burst_in_one_wake_up(ros_context: object) -> None:
+    """With wake_period_s, messages that came while it waited are all taken, in order, by
+    one spin_once; and wake-ups are at least a period apart."""
+    node = Node('static_executor_burst', context=ros_context)
+    received: list[float] = []
+    node.create_subscription(Float64, '/static_executor/burst', lambda m: received.append(
+        m.data), 100)
+    publisher = node.create_publisher(Float64, '/static_executor/burst', 100)
+    executor = StaticExecutor(context=ros_context, wake_period_s=0.05)
+    executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1)
+        executor.spin_once(timeout_sec=0.0)             # starts a period now
+        for k in range(40):
+            publisher.publish(Float64(data=float(k)))
+        started = time.monotonic()
+        while len(received) < 40 and time.monotonic() - started < 10.0:
+            executor.spin_once(timeout_sec=1.0)
+        waited = time.monotonic() - started
+        assert received == [float(k) for k in range(40)]
+        assert waited >= 0.04                           # it let the period pass first
+        executor.spin_once(timeout_sec=0.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    with pytest.raises(ValueError, match='wake_period_s'):
+        StaticExecutor(wake_period_s=-1.0)

@@ -62,6 +62,11 @@ COMMON_PARAMETERS: ParameterSpecs = {
         'oldest samples, which the gap policy bridges or restarts [samples]', 0, 100000,
         read_only=True)),
     'executor': executor_parameter(),
+    'wake_period_s': (0.0, float_descriptor(
+        "With executor 'static': wake at most once per period and take every sample that "
+        'came meanwhile, 0 = wake for each sample. In real time a few ms (e.g. 0.01) cuts '
+        'the CPU per sample several times, the outputs coming up to a period later [s]',
+        0.0, 1.0, read_only=True)),
 }
 
 
@@ -85,7 +90,10 @@ class EstimatorNode(Node, ABC):
         self._parameter_specs = dict(COMMON_PARAMETERS, **extra_parameters)
         for name, (default, descriptor) in self._parameter_specs.items():
             self.declare_parameter(name, default, descriptor)
-        check_executor_name(str(self.get_parameter('executor').value))
+        executor = check_executor_name(str(self.get_parameter('executor').value))
+        if float(self.get_parameter('wake_period_s').value) > 0.0 and executor != 'static':
+            raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not "
+                             f'{executor!r}')
         self.input_source = str(self.get_parameter('input_source').value)
         if self.input_source not in INPUT_SOURCES:
             raise ValueError(f"parameter 'input_source': choose one of {list(INPUT_SOURCES)}, "

@@ -22,6 +22,8 @@ from __future__ import annotations
 from contextlib import ExitStack
 import gc
 import inspect
+import math
+import time
 from typing import Any
 
 from rclpy.context import Context
@@ -106,15 +108,30 @@ class _Plan:
 class StaticExecutor(Executor):
     """Single-threaded executor with a kept wait set (see the module docstring).
 
+    A ready subscription has every waiting message taken and its callback called for each
+    (at most :attr:`_burst_limit` per wake-up, so that timers still run), in order.
+
     Parameters
     ----------
     context : rclpy.context.Context, optional
         The default context if not given.
+    wake_period_s : float, optional
+        0 (default): wake for each message. > 0: wait at least this long [s] between
+        wake-ups, letting messages gather, and take them all at once. Each wake-up of a
+        process costs far more CPU than taking one more message, so a node that is not in
+        the control loop (an estimator) spends much less CPU per sample this way, at the
+        price of answering up to a period later.
     """
 
-    def __init__(self, *, context: Context | None = None) -> None:
+    _burst_limit = 1000
+
+    def __init__(self, *, context: Context | None = None, wake_period_s: float = 0.0) -> None:
+        if not (math.isfinite(wake_period_s) and wake_period_s >= 0.0):
+            raise ValueError(f'wake_period_s must be finite and >= 0, got {wake_period_s!r}')
         super().__init__(context=context)
         self._plan: _Plan | None = None
+        self._wake_period_s = float(wake_period_s)
+        self._next_wake = 0.0
 
     # -- Executor API ----------------------------------------------------------------------
     def spin(self) -> None:
@@ -148,6 +165,17 @@ class StaticExecutor(Executor):
             add(handle)
         for waitable in plan.waitables:
             waitable.add_to_wait_set(wait_set)
+        if self._wake_period_s > 0.0:
+            # Let samples gather for up to a period, then take them all in one wake-up.
+            now = time.monotonic()
+            pause = self._next_wake - now
+            if timeout_sec is not None and timeout_sec >= 0:
+                pause = min(pause, timeout_sec)
+            if pause > 0.0:
+                time.sleep(pause)
+            self._next_wake = max(self._next_wake, now) + self._wake_period_s
+            if timeout_sec is not None and timeout_sec >= 0:
+                timeout_sec = max(0.0, timeout_sec - max(pause, 0.0))
         wait_set.wait(timeout_sec_to_nsec(timeout_sec))
         if self._is_shutdown:
             return
@@ -221,13 +249,18 @@ class StaticExecutor(Executor):
             subscription = plan.subscriptions.get(pointer)
             if subscription is None:
                 continue
-            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-            if taken is None:
-                continue
-            if subscription._callback_type is Subscription.CallbackType.MessageOnly:
-                self._call(subscription.callback, taken[0])
-            else:
-                self._call(subscription.callback, *taken)
+            # Every message waiting, in order: one wake-up for a burst instead of one each.
+            message_only = (subscription._callback_type
+                            is Subscription.CallbackType.MessageOnly)
+            for _ in range(self._burst_limit):
+                taken = subscription.handle.take_message(subscription.msg_type,
+                                                         subscription.raw)
+                if taken is None:
+                    break
+                if message_only:
+                    self._call(subscription.callback, taken[0])
+                else:
+                    self._call(subscription.callback, *taken)
         for pointer in wait_set.get_ready_entities('service'):
             service = plan.services.get(pointer)
             if service is None:
@@ -306,11 +339,15 @@ def check_executor_name(name: str) -> str:
     return name
 
 
-def make_executor(name: str, context: Context | None = None) -> Executor:
-    """The executor called ``name`` (see :data:`EXECUTOR_NAMES`)."""
+def make_executor(name: str, context: Context | None = None, wake_period_s: float = 0.0
+                  ) -> Executor:
+    """The executor called ``name`` (see :data:`EXECUTOR_NAMES`); ``wake_period_s`` is the
+    StaticExecutor's (ValueError for another executor unless 0)."""
     check_executor_name(name)
+    if wake_period_s and name != 'static':
+        raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not {name!r}")
     if name == 'static':
-        return StaticExecutor(context=context)
+        return StaticExecutor(context=context, wake_period_s=wake_period_s)
     if name == 'single':
         return SingleThreadedExecutor(context=context)
     return MultiThreadedExecutor(num_threads=2, context=context)
@@ -318,10 +355,13 @@ def make_executor(name: str, context: Context | None = None) -> Executor:
 
 def spin_with_parameter(node: Any) -> None:
     """Spin ``node`` until shutdown in the executor its ``executor`` parameter names
-    ('static' if it has none), after ``gc.freeze()`` (see :func:`spin`)."""
+    ('static' if it has none; with its ``wake_period_s`` if it has one), after
+    ``gc.freeze()`` (see :func:`spin`)."""
     name = (str(node.get_parameter('executor').value) if node.has_parameter('executor')
             else 'static')
-    executor = make_executor(name, node.context)
+    wake = (float(node.get_parameter('wake_period_s').value)
+            if node.has_parameter('wake_period_s') else 0.0)
+    executor = make_executor(name, node.context, wake)
     executor.add_node(node)
     gc.freeze()
     try:
