@@ -133,6 +133,10 @@ class StaticExecutor(Executor):
         self._wake_period_s = float(wake_period_s)
         self._next_wake = 0.0
 
+    def __del__(self) -> None:
+        if hasattr(self, '_sigint_gc'):     # not when __init__ refused its arguments
+            super().__del__()
+
     # -- Executor API ----------------------------------------------------------------------
     def spin(self) -> None:
         """Run callbacks until the context or the executor shuts down."""
