@@ -54,6 +54,16 @@ def test_fd10_usde_and_adaptive_against_pd_reported(results: dict) -> None:
           f"{ratios['adaptive']:.2f}x (target 2x; thesis about 2.5x for adaptive)")
     for label in ('usde', 'adaptive'):
         assert fd.figures[label]['settling_time_s'] < 2.0
+    thesis = results['fd10_thesis_model']
+    ratios = speed_ratios(thesis, 'pd', ['usde', 'adaptive'])
+    print(f"fd10_thesis_model (the thesis's Theta = 0.83, 1600 as controller model): pd "
+          f"{thesis.figures['pd']['settling_time_s']:.3f} s, speed-up over pd: usde "
+          f"{ratios['usde']:.2f}x, adaptive {ratios['adaptive']:.2f}x")
+    # The model error the compensation is there for: USDE gains on PD, adaptive does not
+    # lose (its Theta_hat moves off the model), and all three stay well inside the run.
+    assert ratios['usde'] > 1.2 and ratios['adaptive'] >= 1.0
+    for figures in thesis.figures.values():
+        assert figures['settling_time_s'] < 2.0
 
 
 def test_fd10_thesis_gains_are_unstable_on_the_twenty_state_beam(results: dict) -> None:

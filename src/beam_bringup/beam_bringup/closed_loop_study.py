@@ -21,6 +21,12 @@ runs, exact to 1e-12, see ``tests/nodes/test_controller_node.py``). Cases:
     (alpha = 5, beta = 20; kf = 0.1 for the USDE, whose F_w_hat must not follow mode 2;
     kf = 0.03 and the thesis's Gamma for adaptive, whose 20 kf warm-up must end before the
     vibration does).
+``fd10_thesis_model``
+    ``fd10`` with the thesis's own one-mode model as the controller's (Ch. 3: Theta1 =
+    0.83 1/s, Theta2 = 1600 1/s^2, the same input gain): what Ch. 5 and Ch. 6 retain in
+    the controller design of their FD K = 10 runs. The FD beam's own first mode has
+    omega1^2 = 1508 1/s^2 and 2 zeta1 omega1 = 0.766 1/s; the Galerkin model of ``fd10``
+    has 1533.5 and 0.779, the thesis's 1600 and 0.83.
 ``fd10_model_plus20``, ``fd10_model_minus20``
     ``fd10`` with the controller's k1 and c1 20 % high and 20 % low: robustness to the
     model error the USDE is there to compensate.
@@ -56,6 +62,9 @@ from beam_plant.plant import build_model, PlantConfig, PlantSimulation
 SAMPLE_RATE_HZ = 800.0
 MISMATCH = 0.8
 """The one-mode cases' controller k1 and c1, as a fraction of the plant's."""
+
+THESIS_ONE_MODE = (0.83, 1600.0)
+"""(Theta1 [1/s], Theta2 [1/s^2]) of the thesis's one-mode model (3.1)."""
 
 CH5_GAINS = {'alpha': 20.0, 'beta': 100.0, 'filter_time_constant_s': 0.001}
 CH6_GAINS = {'alpha': 120.0, 'beta': 20.0, 'filter_time_constant_s': 0.001,
@@ -162,6 +171,16 @@ def default_cases() -> dict[str, ClosedLoopCase]:
                  'about 2 s'),
             ]), 15.0),
     ]
+    thesis_model = NominalModel(stiffness=THESIS_ONE_MODE[1], damping=THESIS_ONE_MODE[0],
+                                input_gain=fd_model.input_gain)
+    cases.append(ClosedLoopCase(
+        'fd10_thesis_model', 'fd10 with the thesis one-mode model (Theta = 0.83, 1600) in '
+        'the controller', fd_plant, _laws(thesis_model, [
+            ('pd', 'pd', fd_gains, 'about 5 s'),
+            ('usde', 'usde', fd_gains, ''),
+            ('adaptive', 'adaptive', dict(fd_gains, filter_time_constant_s=0.03),
+             'about 2 s'),
+        ]), 15.0))
     for scale, tag in ((1.0 + (1.0 - MISMATCH), 'plus20'), (MISMATCH, 'minus20')):
         model = NominalModel(stiffness=scale * fd_model.stiffness,
                              damping=scale * fd_model.damping,
