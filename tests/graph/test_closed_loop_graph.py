@@ -73,3 +73,30 @@ def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) 
     limits = controller.settings.limits
     assert np.all(commands.values[:, 0] >= limits.voltage_min_v)
     assert np.all(commands.values[:, 0] <= limits.voltage_max_v)
+
+
+def test_realtime_scenario_is_recorded_whole_and_settles(tmp_path: Path) -> None:
+    """``closed_loop_fd_realtime``: plant on the wall clock, controller and four estimators
+    in their own processes, the runner's recorder beside them. Every sample and every
+    command is in the bag, the counters are reported, and the loop settles as the offline
+    fd10 PD run does (0.76 s) - a few deadline misses (a held command) do not change that.
+    The miss rate itself is a benchmark figure (bench/bench_closed_loop_realtime.py), not
+    asserted here."""
+    out = tmp_path / 'rt'
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', 'closed_loop_fd_realtime', '--output',
+         str(out), '--quiet', '--set', 'plant.duration_s=4.0'],
+        capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
+    print(result.stdout[-2500:])
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    print(f"deadline misses {summary['plant_deadline_misses']} of {summary['plant_samples']}, "
+          f"late commands {summary['plant_late_commands']}, priorities "
+          f"{summary['realtime_priorities']}")
+    assert summary['plant_mode'] == 'realtime'
+    assert summary['measurement_samples'] == int(summary['plant_samples']) == 3201
+    assert summary['missing_samples'] == 0 and summary['unanswered_samples'] == 0
+    assert set(summary['exit_codes']) == {'plant', 'controller', 'differentiator', 'one_mode',
+                                          'unknown_dynamics', 'multi_mode'}
+    assert summary['control_settling_time_s'] < 1.5
+    assert summary['control_peak_command_v'] <= 250.0

@@ -12,8 +12,12 @@ the same on a full ROS 2 install. A scenario is a YAML file (see ``scenarios/``)
         parameters: {model: fd, nodes: 10, duration_s: 10.0}
       controller:
         module: beam_bringup.null_controller_node
+        realtime_priority: 50   # optional: SCHED_FIFO priority 1..99 (real-time runs)
 
-Each process runs as ``python -m <module> --ros-args --params-file <file>``. The runner
+Each process runs as ``python -m <module> --ros-args --params-file <file>``; one with a
+``realtime_priority`` runs under SCHED_FIFO at that priority, every thread of it (the
+middleware's too), when the system allows it (root or CAP_SYS_NICE; otherwise the runner
+says so and runs it at normal priority). The runner
 records every contract topic to ``bags/<name>-<time>/`` (MCAP), shows progress in sim time,
 sends SIGINT to the other processes when the primary exits, checks every exit code, and
 prints the run summary read back from the bag.
@@ -35,15 +39,18 @@ import threading
 import time
 from typing import Any, Sequence
 
+from beam_msgs_py.static_executor import StaticExecutor
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from beam_bringup.analysis import format_summary, load_run, summarise_run
 from beam_bringup.plots import plot_estimates, plot_run
 from beam_bringup.recorder import RecorderNode
+
+RECORDER_WAKE_S = 0.01
+"""How often the runner's recorder wakes to take what came [s]."""
 
 SOURCE_SCENARIOS = Path(__file__).resolve().parent.parent / 'scenarios'
 
@@ -89,6 +96,11 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
         if not isinstance(proc, dict) or 'module' not in proc:
             raise ValueError(f'{path}: process {name!r} needs a "module"')
         proc.setdefault('parameters', {})
+        priority = proc.setdefault('realtime_priority', 0)
+        if isinstance(priority, bool) or not isinstance(priority, int) or not (
+                0 <= priority <= 99):
+            raise ValueError(f'{path}: process {name!r}: realtime_priority must be an integer '
+                             f'0..99 (0 = normal scheduling), got {priority!r}')
     primary = scenario.get('primary')
     if primary not in scenario['processes']:
         raise ValueError(f'{path}: "primary" must name one of {list(scenario["processes"])}')
@@ -109,6 +121,25 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
     return scenario
 
 
+def fifo_permitted() -> bool:
+    """Whether a child process may switch itself to SCHED_FIFO here."""
+    probe = subprocess.run(
+        [sys.executable, '-c', 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, '
+         'os.sched_param(1))'], capture_output=True, stdin=subprocess.DEVNULL)
+    return probe.returncode == 0
+
+
+def realtime_scheduling(priority: int) -> Any:
+    """A ``preexec_fn`` that puts the child under SCHED_FIFO at ``priority`` (None for 0)."""
+    if priority <= 0:
+        return None
+
+    def apply() -> None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+    return apply
+
+
 def write_params_file(folder: Path, name: str, parameters: dict[str, Any]) -> Path:
     """A ROS 2 parameters file applying to the process's nodes."""
     path = folder / f'{name}.params.yaml'
@@ -123,7 +154,10 @@ class RunRecorder:
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = RecorderNode(output=str(output), context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # One wake-up every 10 ms takes every message that came meanwhile: the recorder
+        # keeps up with a real-time run at 800 Hz instead of competing with its loop for
+        # a wake-up per message (rclpy's SingleThreadedExecutor could not).
+        self.executor = StaticExecutor(context=self.context, wake_period_s=RECORDER_WAKE_S)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -228,6 +262,13 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
     duration = scenario['processes'][primary]['parameters'].get('duration_s')
     codes: dict[str, int] = {}
     timed_out = False
+    priorities = {n: int(p.get('realtime_priority', 0))
+                  for n, p in scenario['processes'].items()}
+    fifo = any(priorities.values()) and fifo_permitted()
+    if any(priorities.values()) and not fifo:
+        sys.stderr.write(f'[run {name}] SCHED_FIFO is not permitted here (needs root or '
+                         'CAP_SYS_NICE): the realtime_priority processes run at normal '
+                         'priority\n')
     try:
         order = [n for n in scenario['processes'] if n != primary] + [primary]
         for proc_name in order:
@@ -243,7 +284,8 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
             out = log_files[proc_name] if quiet else None
             procs[proc_name] = subprocess.Popen(
                 cmd, env=env, stdout=out, stderr=subprocess.STDOUT if quiet else None,
-                stdin=subprocess.DEVNULL)
+                stdin=subprocess.DEVNULL,
+                preexec_fn=realtime_scheduling(priorities[proc_name]) if fifo else None)
         last_report = 0.0
         while procs[primary].poll() is None:
             now = time.monotonic() - started
@@ -282,6 +324,7 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         samples = summary.get('measurement_samples', 0)
         summary['wall_time_s'] = wall
         summary['steps_per_second'] = float(samples) / wall if wall > 0 else float('nan')
+    summary['realtime_priorities'] = {n: p for n, p in priorities.items() if p and fifo}
     summary['exit_codes'] = codes
     summary['timed_out'] = timed_out
     summary['ok'] = (not timed_out) and all(c == 0 for c in codes.values())

@@ -1,0 +1,51 @@
+name: closed_loop_fd_realtime
+description: >-
+  The closed_loop_fd loop (FD beam, K = 10, PD with the fd10 settings) in real time at
+  800 Hz: the plant steps on the wall clock (deadline scheduler) and a command that has not
+  arrived by the next sample is a deadline miss; the controller's watchdog trips after 2
+  sample periods. Plant and controller run under SCHED_FIFO 50 where the system allows it,
+  with 200-sample writer histories; the differentiator, one-mode, USDE and multi-mode
+  estimators run beside them at normal priority. bench/bench_closed_loop_realtime.py
+  measures the same loop for 60 s without the recorder.
+primary: plant
+timeout_s: 300
+processes:
+  controller:
+    module: beam_control.controller_node
+    realtime_priority: 50
+    parameters:
+      law: pd
+      sample_rate_hz: 800.0
+      model_stiffness_per_s2: 1533.53
+      model_damping_per_s: 0.778682
+      model_input_gain: -0.159851
+      alpha: 5.0
+      beta: 20.0
+      filter_time_constant_s: 0.1
+      measurement_lowpass_hz: 15.0
+      publisher_depth: 200
+  differentiator:
+    module: beam_estimation.differentiator_node
+    parameters: {sample_rate_hz: 800.0}
+  one_mode:
+    module: beam_estimation.one_mode_node
+    parameters: {sample_rate_hz: 800.0}
+  unknown_dynamics:
+    module: beam_estimation.unknown_dynamics_node
+    parameters: {sample_rate_hz: 800.0, method: usde}
+  multi_mode:
+    module: beam_estimation.multi_mode_node
+    parameters: {sample_rate_hz: 800.0, method: adaptive, n_modes: 2}
+  plant:
+    module: beam_plant.plant_node
+    realtime_priority: 50
+    parameters:
+      model: fd
+      nodes: 10
+      sample_rate_hz: 800.0
+      tip_release_m: 0.01
+      mode: realtime
+      realtime_scheduler: deadline
+      duration_s: 10.0
+      startup_wait_s: 60.0
+      startup_settle_s: 1.0
