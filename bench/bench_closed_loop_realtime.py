@@ -240,6 +240,24 @@ class Tail(threading.Thread):
         return ''.join(self.lines)
 
 
+def kernel_preemption() -> str:
+    """The kernel's preemption model ('none', 'voluntary', 'full', 'rt' or 'unknown'): under
+    'none' a SCHED_FIFO thread waits for any other process to leave the kernel, so other
+    load on the machine delays the loop by up to milliseconds."""
+    try:
+        import gzip
+        config = gzip.open('/proc/config.gz', 'rt').read()
+    except OSError:
+        return 'unknown'
+    for model, option in (('rt', 'CONFIG_PREEMPT_RT=y'), ('full', 'CONFIG_PREEMPT=y'),
+                          ('voluntary', 'CONFIG_PREEMPT_VOLUNTARY=y'),
+                          ('none', 'CONFIG_PREEMPT_NONE=y')):
+        if option in config.split('\n'):
+            dynamic = ' (PREEMPT_DYNAMIC default)' if 'CONFIG_PREEMPT_DYNAMIC=y' in config else ''
+            return model + dynamic
+    return 'unknown'
+
+
 def fifo_allowed() -> bool:
     """Whether a child process may switch itself to SCHED_FIFO."""
     probe = subprocess.run(
@@ -412,7 +430,8 @@ def main() -> int:
     names = ['plant', 'controller'] + ([n for n, _, _ in ESTIMATORS] if args.estimators
                                        else []) + ['others', 'steal']
     print(f'Real-time closed loop, {args.plant} plant, {duration:g} s per run, '
-          f'estimators {"on" if args.estimators else "off"}, {CORES} cores'
+          f'estimators {"on" if args.estimators else "off"}, {CORES} cores, kernel '
+          f'preemption {kernel_preemption()}'
           + (f'; controller {" ".join(args.controller_param)}' if extra else ''))
     for name in args.variant:
         print(f'  {name}: {VARIANTS[name].description}')
