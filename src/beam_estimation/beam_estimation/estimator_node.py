@@ -64,7 +64,7 @@ COMMON_PARAMETERS: ParameterSpecs = {
     'executor': executor_parameter(),
     'wake_period_s': (0.0, float_descriptor(
         "With executor 'static': wake at most once per period and take every sample that "
-        'came meanwhile, 0 = wake for each sample. In real time 0.01 cut an estimator\'s '
+        "came meanwhile, 0 = wake for each sample. In real time 0.01 cut an estimator's "
         'CPU by about a quarter (bench/bench_closed_loop_realtime.py), the outputs coming '
         'up to a period later [s]',
         0.0, 1.0, read_only=True)),
