@@ -43,6 +43,7 @@ from beam_msgs_py.static_executor import (
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -494,6 +495,19 @@ class PlantNode(Node):
             latency = f', {self.write_latency(self.latency_log_path)}'
         self.get_logger().info(f'finished: {self.summary()}{latency}')
 
+    def wait_for_delivery(self, timeout_s: float = 5.0) -> bool:
+        """Block (at most ``timeout_s``) until every subscriber has acknowledged everything
+        published: a reliable writer that is destroyed drops what its readers have not
+        acknowledged yet, and a subscriber that is behind at the end of a real-time run
+        (a recorder) would lose the last samples and the final diagnostics."""
+        deadline = time.monotonic() + timeout_s
+        acked = True
+        for publisher in self.publishers:
+            remaining = max(0.0, deadline - time.monotonic())
+            acked = publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))) \
+                and acked
+        return acked
+
     # -- latency record ---------------------------------------------------------------------
     def _record_publish(self, index: int) -> None:
         record = self._latency_record
@@ -573,7 +587,8 @@ def spin_plant(node: PlantNode) -> None:
     # a stall of dozens of samples; frozen, they are never traversed again.
     gc.freeze()
     try:
-        node.run(executor)
+        if node.run(executor):
+            node.wait_for_delivery()
     finally:
         executor.shutdown()
 
