@@ -95,6 +95,9 @@ class Variant:
         ``queue_depth`` of the estimator nodes: 0 (their default) keeps the topics' 5000
         samples; N > 0 keeps N, so that an estimator that falls behind drops old samples
         instead of holding a backlog of up to 5000.
+    estimator_best_effort : bool
+        ``input_reliability:=best_effort`` for the estimator nodes: the plant's writer never
+        waits for them.
     estimator_wake_s : float
         ``wake_period_s`` of the estimator nodes (0, their default: wake for each sample).
     controller_executor : str
@@ -113,6 +116,7 @@ class Variant:
     estimator_executor: str = 'static'
     estimator_queue: int = 0
     estimator_wake_s: float = 0.0
+    estimator_best_effort: bool = False
     controller_executor: str = ''
     publisher_depth: int = 200
 
@@ -141,6 +145,9 @@ VARIANTS = {
     'static_fifo_batched': Variant('as static_fifo, the estimators waking every 10 ms '
                                    '(wake_period_s 0.01) for the samples that came',
                                    loop_priority=50, estimator_wake_s=0.01),
+    'static_fifo_best_effort': Variant('as static_fifo, the estimators taking the measurement '
+                                       'best-effort (input_reliability)', loop_priority=50,
+                                       estimator_best_effort=True),
     'static_fifo_shallow': Variant('as static_fifo, the estimators with queue_depth 100 '
                                    '(they drop samples when behind)', loop_priority=50,
                                    estimator_queue=100),
@@ -313,7 +320,9 @@ def run_case(rate_hz: float, duration_s: float, plant: str, estimators: bool,
     if estimators:
         estimator_args = ['-p', f'executor:={variant.estimator_executor}',
                           '-p', f'queue_depth:={variant.estimator_queue}',
-                          '-p', f'wake_period_s:={variant.estimator_wake_s}']
+                          '-p', f'wake_period_s:={variant.estimator_wake_s}',
+                          '-p', 'input_reliability:='
+                          + ('best_effort' if variant.estimator_best_effort else 'reliable')]
         specs += [(name, 'estimators', module, extra + rate + estimator_args)
                   for name, module, extra in ESTIMATORS]
     latency_path = workdir / f'latency_{plant}_{rate_hz:g}.npy'

@@ -54,3 +54,19 @@ def test_estimator_queue_depth_and_command_subscription(ros_context: object) -> 
     finally:
         default.destroy_node()
         shallow.destroy_node()
+
+
+def test_estimator_input_reliability(ros_context: object) -> None:
+    from rclpy.qos import ReliabilityPolicy
+    node = DifferentiatorNode(context=ros_context, parameter_overrides=[
+        Parameter('input_reliability', value='best_effort')])
+    try:
+        (subscription,) = node.subscriptions
+        assert subscription.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+        assert subscription.qos_profile.depth == contracts.MEASUREMENT.qos.depth
+    finally:
+        node.destroy_node()
+    assert contracts.MEASUREMENT.qos.reliability == ReliabilityPolicy.RELIABLE
+    with pytest.raises(ValueError, match="'input_reliability'"):
+        DifferentiatorNode(context=ros_context, parameter_overrides=[
+            Parameter('input_reliability', value='sometimes')])

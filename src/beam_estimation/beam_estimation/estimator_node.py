@@ -41,6 +41,7 @@ from rclpy.parameter import Parameter
 from beam_estimation.sample_gate import ACCEPTED, SampleGate
 
 INPUT_SOURCES = ('measurement', 'command')
+INPUT_RELIABILITY = ('reliable', 'best_effort')
 
 
 COMMON_PARAMETERS: ParameterSpecs = {
@@ -61,6 +62,11 @@ COMMON_PARAMETERS: ParameterSpecs = {
         'depth bounds how far behind an estimator can fall: when it is behind it loses the '
         'oldest samples, which the gap policy bridges or restarts [samples]', 0, 100000,
         read_only=True)),
+    'input_reliability': ('reliable', text_descriptor(
+        "'reliable' (nothing lost; in lockstep) or 'best_effort': the plant's writer then "
+        'never waits for this node, so an estimator that falls behind in real time cannot '
+        'hold the control loop back; the samples it misses are gaps (bridged or restarted, '
+        'counted)', read_only=True)),
     'executor': executor_parameter(),
     'wake_period_s': (0.0, float_descriptor(
         "With executor 'static': wake at most once per period and take every sample that "
@@ -95,6 +101,10 @@ class EstimatorNode(Node, ABC):
         if float(self.get_parameter('wake_period_s').value) > 0.0 and executor != 'static':
             raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not "
                              f'{executor!r}')
+        self.input_reliability = str(self.get_parameter('input_reliability').value)
+        if self.input_reliability not in INPUT_RELIABILITY:
+            raise ValueError(f"parameter 'input_reliability': choose one of "
+                             f'{list(INPUT_RELIABILITY)}, got {self.input_reliability!r}')
         self.input_source = str(self.get_parameter('input_source').value)
         if self.input_source not in INPUT_SOURCES:
             raise ValueError(f"parameter 'input_source': choose one of {list(INPUT_SOURCES)}, "
@@ -128,13 +138,17 @@ class EstimatorNode(Node, ABC):
         once their output publishers exist: a plant that waits for its subscribers then
         never starts before the outputs can be recorded."""
         depth = int(self.get_parameter('queue_depth').value)
-        self.create_subscription(
-            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
-            contracts.qos_with_depth(contracts.MEASUREMENT.qos, depth))
+
+        def qos(contract: contracts.TopicContract) -> Any:
+            profile = contracts.qos_with_depth(contract.qos, depth)
+            return (contracts.best_effort(profile) if self.input_reliability == 'best_effort'
+                    else profile)
+
+        self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
+                                 self.on_measurement, qos(contracts.MEASUREMENT))
         if self.input_source == 'command':
-            self.create_subscription(
-                contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
-                contracts.qos_with_depth(contracts.COMMAND.qos, depth))
+            self.create_subscription(contracts.COMMAND.msg_type, contracts.COMMAND.name,
+                                     self.on_command, qos(contracts.COMMAND))
 
     # -- to implement ----------------------------------------------------------------------
     @abstractmethod

@@ -276,6 +276,14 @@ def qos_with_depth(qos: QoSProfile, depth: int) -> QoSProfile:
                       durability=qos.durability)
 
 
+def best_effort(qos: QoSProfile) -> QoSProfile:
+    """``qos`` with BEST_EFFORT reliability, for a subscription that must never hold a
+    reliable writer back (a best-effort reader matches a reliable writer, which then does not
+    wait for its acknowledgements or resend to it). What it misses while behind is lost."""
+    return QoSProfile(history=qos.history, depth=qos.depth,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=qos.durability)
+
+
 def sample_stamp_ns(index: int, sample_rate_hz: float) -> int:
     """Stamp of sample ``index`` at ``sample_rate_hz``: round(k / f_s) in ns, from t = 0."""
     return int(round(index * NANOSECONDS_PER_SECOND / sample_rate_hz))
