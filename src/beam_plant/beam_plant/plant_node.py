@@ -195,6 +195,7 @@ class PlantNode(Node):
         self._first_sample_wall: float | None = None
         self._ready_since: float | None = None
         self._next_tick: float | None = None
+        self._prepared = False        # deadline loop: sample k+1 computed, not yet published
         self._tick_timer = None
         self._diag_every = max(1, int(round(
             float(self.get_parameter('diagnostics_period_s').value)
@@ -409,9 +410,15 @@ class PlantNode(Node):
         """Spin ``executor`` until the run is done (or ``timeout_s`` of wall time passes).
 
         In realtime mode with the deadline scheduler this is the loop that keeps time: it
-        steps the model at each sample time and, in between, spins the executor only until
-        the reply arrives or the next sample is due (the structure that missed fewest
-        deadlines in perf-notes.md). Returns True when the run finished.
+        publishes each sample at its sample time and, in between, spins the executor only
+        until the reply arrives or the next sample is due (the structure that missed fewest
+        deadlines in perf-notes.md). As soon as the reply to sample k is in, it steps the
+        model and computes sample k+1, then sleeps until t_(k+1) and only publishes it
+        then: the measurement goes out on time instead of a model step later. A reply that
+        has not come by t_(k+1) is a deadline miss and the step uses the held command, as
+        before. Nothing is taken from the middleware between the step and the publication,
+        so no command can answer sample k+1 before it is out. Returns True when the run
+        finished.
         """
         deadline_loop = (self.mode == 'realtime'
                          and self.get_parameter('realtime_scheduler').value == 'deadline')
@@ -432,12 +439,32 @@ class PlantNode(Node):
                     self.counters['overruns'] += 1
                     self._next_tick = now + self.config.sample_period_s
                 continue
+            if self._prepared:
+                time.sleep(self._next_tick - now)
+                continue
+            if self._command_stamp_ns == self.simulation.stamp_ns():
+                self._prepare_next()
+                continue
             executor.spin_once(timeout_sec=self._next_tick - now)
         return self.done
 
+    def _prepare_next(self) -> None:
+        """Deadline loop: the reply to sample k is in; step and compute sample k+1 now."""
+        commanded = self._command_v
+        applied = self.simulation.advance(commanded)
+        if applied != commanded * self.config.amplifier_gain:
+            self.counters['clipped_commands'] += 1
+        self.simulation.sample()
+        self._prepared = True
+
     def on_realtime_tick(self) -> None:
-        """Step with the latest command; count a miss if it does not answer sample k."""
+        """Step with the latest command; count a miss if it does not answer sample k (a
+        sample the deadline loop prepared is only published)."""
         if self.done:
+            return
+        if self._prepared:
+            self._prepared = False
+            self._publish_sample()
             return
         if self._command_stamp_ns != self.simulation.stamp_ns():
             self.counters['deadline_misses'] += 1
