@@ -21,6 +21,10 @@ runs, exact to 1e-12, see ``tests/nodes/test_controller_node.py``). Cases:
     (alpha = 5, beta = 20; kf = 0.1 for the USDE, whose F_w_hat must not follow mode 2;
     kf = 0.03 and the thesis's Gamma for adaptive, whose 20 kf warm-up must end before the
     vibration does).
+    ``fd10`` also runs the classic PD as pure tip-velocity feedback (kp = 0, kd = 100
+    V s/m, the same low-pass): damping injection that keeps the beam's stiffness, for
+    comparison with the model-based laws, which cancel it and place real poles at
+    -alpha and -beta.
 ``fd10_thesis_model``
     ``fd10`` with the thesis's own one-mode model as the controller's (Ch. 3: Theta1 =
     0.83 1/s, Theta2 = 1600 1/s^2, the same input gain): what Ch. 5 and Ch. 6 retain in
@@ -65,6 +69,9 @@ MISMATCH = 0.8
 
 THESIS_ONE_MODE = (0.83, 1600.0)
 """(Theta1 [1/s], Theta2 [1/s^2]) of the thesis's one-mode model (3.1)."""
+
+CLASSIC_FD_GAINS = {'kp': 0.0, 'kd': 100.0, 'measurement_lowpass_hz': 15.0}
+"""Classic PD on the FD beam: damping injection only (tip velocity feedback), same low-pass."""
 
 CH5_GAINS = {'alpha': 20.0, 'beta': 100.0, 'filter_time_constant_s': 0.001}
 CH6_GAINS = {'alpha': 120.0, 'beta': 20.0, 'filter_time_constant_s': 0.001,
@@ -169,6 +176,7 @@ def default_cases() -> dict[str, ClosedLoopCase]:
                 ('usde', 'usde', fd_gains, ''),
                 ('adaptive', 'adaptive', dict(fd_gains, filter_time_constant_s=0.03),
                  'about 2 s'),
+                ('pd_classic (kd = 100 V s/m)', 'pd_classic', CLASSIC_FD_GAINS, ''),
             ]), 15.0),
     ]
     thesis_model = NominalModel(stiffness=THESIS_ONE_MODE[1], damping=THESIS_ONE_MODE[0],
