@@ -431,9 +431,13 @@ def main() -> int:
     args = parser.parse_args()
     duration = 5.0 if args.quick else args.duration
     if any(VARIANTS[name].loop_priority for name in args.variant) and not fifo_allowed():
-        print('SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE); choose a '
-              'variant without it, e.g. --variant static', file=sys.stderr)
-        return 2
+        if args.variant != [DEFAULT_VARIANT]:
+            print('SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE); choose a '
+                  'variant without it, e.g. --variant static', file=sys.stderr)
+            return 2
+        print('SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE): measuring the '
+              "'static' variant instead (normal priority; expect many more misses)")
+        args.variant = ['static']
     extra = [item for param in args.controller_param for item in ('-p', param)]
 
     names = ['plant', 'controller'] + ([n for n, _, _ in ESTIMATORS] if args.estimators
