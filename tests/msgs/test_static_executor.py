@@ -130,3 +130,18 @@ def test_wake_period_takes_a_burst_in_one_wake_up(ros_context: object) -> None:
         node.destroy_node()
     with pytest.raises(ValueError, match='wake_period_s'):
         StaticExecutor(wake_period_s=-1.0)
+
+
+def test_internals_present_and_fallback(ros_context: object, monkeypatch) -> None:
+    """This rclpy has every internal the executor uses; without one, make_executor warns and
+    gives rclpy's SingleThreadedExecutor instead of failing in the middle of a run."""
+    from beam_msgs_py import static_executor
+    from rclpy.executors import SingleThreadedExecutor
+    executor = StaticExecutor(context=ros_context)
+    assert executor.missing_internals() == []
+    executor.shutdown()
+    monkeypatch.delattr(static_executor._rclpy, 'WaitSet')
+    with pytest.warns(RuntimeWarning, match='_rclpy.WaitSet'):
+        fallback = static_executor.make_executor('static', ros_context)  # type: ignore
+    assert type(fallback) is SingleThreadedExecutor
+    fallback.shutdown()

@@ -25,6 +25,7 @@ import inspect
 import math
 import time
 from typing import Any
+import warnings
 
 from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
@@ -136,6 +137,18 @@ class StaticExecutor(Executor):
     def __del__(self) -> None:
         if hasattr(self, '_sigint_gc'):     # not when __init__ refused its arguments
             super().__del__()
+
+    def missing_internals(self) -> list[str]:
+        """The rclpy internals this executor relies on (checked against rclpy 7.1.6, Jazzy)
+        that this rclpy does not have; empty when it can run."""
+        needed = {
+            'Executor._guard': hasattr(self, '_guard'),
+            'Executor._sigint_gc': hasattr(self, '_sigint_gc'),
+            'Executor._tasks': hasattr(self, '_tasks'),
+            'Subscription.CallbackType': hasattr(Subscription, 'CallbackType'),
+            '_rclpy.WaitSet': hasattr(_rclpy, 'WaitSet'),
+        }
+        return [name for name, present in needed.items() if not present]
 
     # -- Executor API ----------------------------------------------------------------------
     def spin(self) -> None:
@@ -351,7 +364,14 @@ def make_executor(name: str, context: Context | None = None, wake_period_s: floa
     if wake_period_s and name != 'static':
         raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not {name!r}")
     if name == 'static':
-        return StaticExecutor(context=context, wake_period_s=wake_period_s)
+        executor = StaticExecutor(context=context, wake_period_s=wake_period_s)
+        missing = executor.missing_internals()
+        if not missing:
+            return executor
+        executor.shutdown()
+        warnings.warn(f"StaticExecutor: this rclpy lacks {missing}; using rclpy's "
+                      'SingleThreadedExecutor', RuntimeWarning, stacklevel=2)
+        return SingleThreadedExecutor(context=context)
     if name == 'single':
         return SingleThreadedExecutor(context=context)
     return MultiThreadedExecutor(num_threads=2, context=context)
