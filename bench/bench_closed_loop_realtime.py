@@ -45,6 +45,7 @@ import tempfile
 import threading
 import time
 
+from beam_bringup.run import fifo_permitted
 import numpy as np
 
 CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
@@ -265,15 +266,6 @@ def kernel_preemption() -> str:
     return 'unknown'
 
 
-def fifo_allowed() -> bool:
-    """Whether a child process may switch itself to SCHED_FIFO."""
-    probe = subprocess.run(
-        [sys.executable, '-c', 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, '
-         'os.sched_param(1))'], capture_output=True, stdin=subprocess.DEVNULL,
-        env=dict(os.environ, _ROS_WHEELS_BOOTSTRAP_COMPLETE='1'))
-    return probe.returncode == 0
-
-
 def wait_until_idle(sampler: CpuSampler, names: list[str], limit_s: float = 60.0,
                     window_s: float = 0.5, idle_percent: float = 5.0) -> dict[str, float]:
     """Wait (up to ``limit_s``) until each named process uses under ``idle_percent`` of a
@@ -430,7 +422,7 @@ def main() -> int:
                         help='keep the per-sample latency records (.npy) and logs in DIR')
     args = parser.parse_args()
     duration = 5.0 if args.quick else args.duration
-    if any(VARIANTS[name].loop_priority for name in args.variant) and not fifo_allowed():
+    if any(VARIANTS[name].loop_priority for name in args.variant) and not fifo_permitted():
         if args.variant != [DEFAULT_VARIANT]:
             print('SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE); choose a '
                   'variant without it, e.g. --variant static', file=sys.stderr)

@@ -314,7 +314,7 @@ class StaticExecutor(Executor):
             self._release()
 
 
-def spin(node: Any, executor: StaticExecutor | None = None) -> None:
+def spin(node: Any, executor: Executor | None = None) -> None:
     """``rclpy.spin`` in a :class:`StaticExecutor`: spin ``node`` until shutdown.
 
     Before spinning it freezes the garbage collector's view of every object that exists
@@ -385,11 +385,4 @@ def spin_with_parameter(node: Any) -> None:
             else 'static')
     wake = (float(node.get_parameter('wake_period_s').value)
             if node.has_parameter('wake_period_s') else 0.0)
-    executor = make_executor(name, node.context, wake)
-    executor.add_node(node)
-    gc.freeze()
-    try:
-        executor.spin()
-    finally:
-        executor.remove_node(node)
-        executor.shutdown()
+    spin(node, make_executor(name, node.context, wake))
