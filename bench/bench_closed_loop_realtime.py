@@ -102,8 +102,7 @@ class Variant:
     estimator_wake_s : float
         ``wake_period_s`` of the estimator nodes (0, their default: wake for each sample).
     controller_executor : str
-        The controller's ``executor`` when it differs from the plant's: 'multi' (rclpy's
-        MultiThreadedExecutor, two threads).
+        The controller's ``executor`` when it differs from the plant's ('single').
     publisher_depth : int
         ``publisher_depth`` of the plant and the controller: the writer-side history of
         the per-sample topics (0 = the topics' 5000; see beam_msgs_py.contracts.qos_with_depth).
@@ -141,8 +140,6 @@ VARIANTS = {
     'static_fifo_est_single': Variant('as static_fifo, the estimators in rclpy '
                                       'SingleThreadedExecutor', loop_priority=50,
                                       estimator_executor='single'),
-    'multi_fifo': Variant('as static_fifo, the controller in rclpy MultiThreadedExecutor '
-                          '(2 threads)', loop_priority=50, controller_executor='multi'),
     'static_fifo_batched': Variant('as static_fifo, the estimators waking every 10 ms '
                                    '(wake_period_s 0.01) for the samples that came',
                                    loop_priority=50, estimator_wake_s=0.01),

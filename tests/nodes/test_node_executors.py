@@ -13,20 +13,20 @@ from beam_msgs_py.static_executor import (
 )
 from beam_plant.plant_node import PlantNode
 import pytest
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 
 def test_executor_names(ros_context: object) -> None:
-    kinds = {'static': StaticExecutor, 'single': SingleThreadedExecutor,
-             'multi': MultiThreadedExecutor}
+    kinds = {'static': StaticExecutor, 'single': SingleThreadedExecutor}
     assert set(EXECUTOR_NAMES) == set(kinds)
     for name, kind in kinds.items():
         executor = make_executor(name, ros_context)  # type: ignore[arg-type]
         assert type(executor) is kind
         executor.shutdown()
-    with pytest.raises(ValueError, match="'executor'.*'events'"):
-        check_executor_name('events')
+    for refused in ('events', 'multi'):
+        with pytest.raises(ValueError, match=f"'executor'.*'{refused}'"):
+            check_executor_name(refused)
 
 
 @pytest.mark.parametrize('factory', [PlantNode, ControllerNode, DifferentiatorNode])

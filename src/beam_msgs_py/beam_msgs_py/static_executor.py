@@ -32,7 +32,6 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (
     Executor,
     ExternalShutdownException,
-    MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -333,19 +332,19 @@ def spin(node: Any, executor: Executor | None = None) -> None:
 
 
 #: Executors a node can spin in (the ``executor`` parameter of the per-sample nodes):
-#: 'static' (:class:`StaticExecutor`), 'single' (rclpy's SingleThreadedExecutor) and 'multi'
-#: (its MultiThreadedExecutor, two threads). rclpy's EventsExecutor is not offered: with the
-#: Jazzy wheels it took no messages and spun at 100 % CPU
-#: (bench/bench_closed_loop_realtime.py).
-EXECUTOR_NAMES = ('static', 'single', 'multi')
+#: 'static' (:class:`StaticExecutor`) and 'single' (rclpy's SingleThreadedExecutor). Not
+#: offered: rclpy's EventsExecutor, which with the Jazzy wheels took no messages and spun at
+#: 100 % CPU, and its MultiThreadedExecutor, with which the controller answered almost no
+#: sample in real time (bench/bench_closed_loop_realtime.py, this project's 2-core machine).
+EXECUTOR_NAMES = ('static', 'single')
 
 
 def executor_parameter() -> tuple[str, Any]:
     """``(default, descriptor)`` of the read-only ``executor`` parameter."""
     return ('static', text_descriptor(
         "Executor of the process: 'static' (beam_msgs_py.static_executor: a kept wait set, "
-        "about half the CPU per sample), 'single' (rclpy's SingleThreadedExecutor) or "
-        "'multi' (its MultiThreadedExecutor, 2 threads)", read_only=True))
+        "about half the CPU per sample) or 'single' (rclpy's SingleThreadedExecutor)",
+        read_only=True))
 
 
 def check_executor_name(name: str) -> str:
@@ -372,9 +371,7 @@ def make_executor(name: str, context: Context | None = None, wake_period_s: floa
         warnings.warn(f"StaticExecutor: this rclpy lacks {missing}; using rclpy's "
                       'SingleThreadedExecutor', RuntimeWarning, stacklevel=2)
         return SingleThreadedExecutor(context=context)
-    if name == 'single':
-        return SingleThreadedExecutor(context=context)
-    return MultiThreadedExecutor(num_threads=2, context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def spin_with_parameter(node: Any) -> None:
