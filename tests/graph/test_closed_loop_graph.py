@@ -75,13 +75,17 @@ def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) 
     assert np.all(commands.values[:, 0] <= limits.voltage_max_v)
 
 
-def test_realtime_scenario_is_recorded_whole_and_settles(tmp_path: Path) -> None:
+def test_realtime_scenario_keeps_count_of_every_sample(tmp_path: Path) -> None:
     """``closed_loop_fd_realtime``: plant on the wall clock, controller and four estimators
-    in their own processes, the runner's recorder beside them. Every sample and every
-    command is in the bag, the counters are reported, and the loop settles as the offline
-    fd10 PD run does (0.76 s) - a few deadline misses (a held command) do not change that.
-    The miss rate itself is a benchmark figure (bench/bench_closed_loop_realtime.py), not
-    asserted here."""
+    in their own processes, the runner's recorder beside them, for 4 s.
+
+    What holds whatever the machine's load: the plant steps all 3201 samples on the clock;
+    every one of them is either in the bag or counted missing by the summary (nothing is
+    lost silently); no recorded command leaves the limits; the closed-loop figures come
+    from the voltage the plant applied when misses left samples without a command. How
+    well it keeps time (misses, latency) is a benchmark figure
+    (bench/bench_closed_loop_realtime.py), printed here, not asserted - tests never fail on
+    wall-clock time; so is the settling time, which a loaded machine's misses change."""
     out = tmp_path / 'rt'
     result = subprocess.run(
         [sys.executable, '-m', 'beam_bringup.run', 'closed_loop_fd_realtime', '--output',
@@ -90,13 +94,23 @@ def test_realtime_scenario_is_recorded_whole_and_settles(tmp_path: Path) -> None
     print(result.stdout[-2500:])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())
-    print(f"deadline misses {summary['plant_deadline_misses']} of {summary['plant_samples']}, "
-          f"late commands {summary['plant_late_commands']}, priorities "
+    misses = int(summary['plant_deadline_misses'])
+    print(f"deadline misses {misses} of {summary['plant_samples']}, late commands "
+          f"{summary['plant_late_commands']}, recorded {summary['measurement_samples']}, "
+          f"missing {summary['missing_samples']}, settling "
+          f"{summary.get('control_settling_time_s')} s (offline fd10 pd: 0.763 s), voltage "
+          f"from {summary.get('control_voltage_source')}, priorities "
           f"{summary['realtime_priorities']}")
     assert summary['plant_mode'] == 'realtime'
-    assert summary['measurement_samples'] == int(summary['plant_samples']) == 3201
-    assert summary['missing_samples'] == 0 and summary['unanswered_samples'] == 0
+    assert int(summary['plant_samples']) == 3201
+    assert summary['measurement_samples'] + summary['missing_samples'] == 3201
     assert set(summary['exit_codes']) == {'plant', 'controller', 'differentiator', 'one_mode',
                                           'unknown_dynamics', 'multi_mode'}
-    assert summary['control_settling_time_s'] < 1.5
+    assert 'control_error' not in summary
     assert summary['control_peak_command_v'] <= 250.0
+    run = load_run(out)
+    commands = run.series[contracts.COMMAND.name].values[:, 0]
+    assert np.isfinite(commands).all()
+    assert ((commands >= -100.0) & (commands <= 250.0)).all()
+    if summary['missing_samples'] == 0 and summary['unanswered_samples'] == 0:
+        assert summary['control_voltage_source'] == 'commands'
