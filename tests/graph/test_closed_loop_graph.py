@@ -82,7 +82,7 @@ def test_realtime_scenario_keeps_count_of_every_sample(tmp_path: Path) -> None:
     What holds whatever the machine's load: the plant steps all 3201 samples on the clock;
     every one of them is either in the bag or counted missing by the summary (nothing is
     lost silently); no recorded command leaves the limits; the closed-loop figures come
-    from the voltage the plant applied when misses left samples without a command. How
+    from the voltage the plant applied (a late command is recorded, not applied). How
     well it keeps time (misses, latency) is a benchmark figure
     (bench/bench_closed_loop_realtime.py), printed here, not asserted - tests never fail on
     wall-clock time; so is the settling time, which a loaded machine's misses change."""
@@ -112,5 +112,4 @@ def test_realtime_scenario_keeps_count_of_every_sample(tmp_path: Path) -> None:
     commands = run.series[contracts.COMMAND.name].values[:, 0]
     assert np.isfinite(commands).all()
     assert ((commands >= -100.0) & (commands <= 250.0)).all()
-    if summary['missing_samples'] == 0 and summary['unanswered_samples'] == 0:
-        assert summary['control_voltage_source'] == 'commands'
+    assert summary['control_voltage_source'] == 'applied_voltage_v'

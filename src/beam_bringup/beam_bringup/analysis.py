@@ -149,10 +149,11 @@ def summarise_control(run: RecordedRun) -> dict[str, object]:
 
     Computed as :func:`beam_control.metrics.summarise_closed_loop` does offline, on the
     noise-free tip of the ground-truth topic (the measured one on the bench) and the
-    commands answering each sample. When some samples have no command (deadline misses of
-    a real-time run, where the plant held the previous one), the voltage is the one the
-    plant reports it applied (``applied_voltage_v`` of sample k+1 is the voltage held over
-    [t_k, t_(k+1))), and ``control_voltage_source`` says so.
+    voltage the plant reports it applied: ``applied_voltage_v`` of sample k+1 is the
+    voltage held over [t_k, t_(k+1)), which in a real-time run is the previous command where
+    the one answering sample k came too late (the bag has it all the same). Without that
+    channel, the last command recorded for each sample. ``control_voltage_source`` says
+    which.
     """
     state = run.series.get(contracts.CONTROLLER_STATE.name)
     cmd = run.series.get(contracts.COMMAND.name)
@@ -164,16 +165,16 @@ def summarise_control(run: RecordedRun) -> dict[str, object]:
     source = truth if truth is not None else run.series[contracts.MEASUREMENT.name]
     tip = source.values[:, source.names.index('tip_displacement_m')]
     answered = np.isin(source.stamps_ns, cmd.stamps_ns)
-    if answered.all():
+    if 'applied_voltage_v' in source.names and source.stamps_ns.size >= 2:
+        applied = source.values[:, source.names.index('applied_voltage_v')]
+        voltage = np.append(applied[1:], applied[-1])     # the last one is held
+        voltage_source = 'applied_voltage_v'
+    elif answered.all():
         # the last command of each stamp is the one the plant applied
         order = np.argsort(cmd.stamps_ns, kind='stable')
         stamps, values = cmd.stamps_ns[order], cmd.values[order, 0]
         voltage = values[np.searchsorted(stamps, source.stamps_ns, side='right') - 1]
         voltage_source = 'commands'
-    elif 'applied_voltage_v' in source.names and source.stamps_ns.size >= 2:
-        applied = source.values[:, source.names.index('applied_voltage_v')]
-        voltage = np.append(applied[1:], applied[-1])
-        voltage_source = 'applied_voltage_v (some samples had no command in time)'
     else:
         return {'control_error': 'some samples have no command'}
     figures = summarise_closed_loop((source.stamps_ns - source.stamps_ns[0]) * 1e-9, tip,

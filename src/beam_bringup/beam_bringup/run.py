@@ -6,6 +6,7 @@ the same on a full ROS 2 install. A scenario is a YAML file (see ``scenarios/``)
     name: plant_demo
     primary: plant          # the run ends when this process exits
     timeout_s: 300          # wall-clock limit
+    recorder_realtime_priority: 40  # optional: SCHED_FIFO for the runner's recorder thread
     processes:
       plant:
         module: beam_plant.plant_node
@@ -101,6 +102,11 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
                 0 <= priority <= 99):
             raise ValueError(f'{path}: process {name!r}: realtime_priority must be an integer '
                              f'0..99 (0 = normal scheduling), got {priority!r}')
+    recorder_priority = scenario.setdefault('recorder_realtime_priority', 0)
+    if isinstance(recorder_priority, bool) or not isinstance(recorder_priority, int) or not (
+            0 <= recorder_priority <= 99):
+        raise ValueError(f'{path}: recorder_realtime_priority must be an integer 0..99 (0 = '
+                         f'normal scheduling), got {recorder_priority!r}')
     primary = scenario.get('primary')
     if primary not in scenario['processes']:
         raise ValueError(f'{path}: "primary" must name one of {list(scenario["processes"])}')
@@ -148,22 +154,45 @@ def write_params_file(folder: Path, name: str, parameters: dict[str, Any]) -> Pa
 
 
 class RunRecorder:
-    """The recorder node spun in a thread of the runner, on its own context."""
+    """The recorder node spun in a thread of the runner, on its own context.
 
-    def __init__(self, output: Path) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = RecorderNode(output=str(output), context=self.context)
-        # One wake-up every 10 ms takes every message that came meanwhile: the recorder
-        # keeps up with a real-time run at 800 Hz instead of competing with its loop for
-        # a wake-up per message (rclpy's SingleThreadedExecutor could not).
-        self.executor = StaticExecutor(context=self.context, wake_period_s=RECORDER_WAKE_S)
-        self.executor.add_node(self.node)
+    With ``priority`` > 0 that thread runs under SCHED_FIFO at ``priority`` and so do the
+    middleware threads it starts (they are created from it): the recorder then takes and
+    acknowledges samples ahead of normal-priority load, and a real-time plant's shallow
+    writer history does not overwrite samples it has not received yet. The rest of the
+    runner keeps its scheduling. Raises PermissionError if the system refuses it.
+    """
+
+    def __init__(self, output: Path, priority: int = 0) -> None:
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._output = output
+        self._priority = priority
+        self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
+        self._ready.wait()
+        if self._error is not None:
+            raise self._error
 
-    def _spin(self) -> None:
+    def _run(self) -> None:
+        try:
+            if self._priority > 0:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+            self.context = Context()
+            rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+            self.node = RecorderNode(output=str(self._output), context=self.context)
+            # One wake-up every 10 ms takes every message that came meanwhile: the recorder
+            # keeps up with a real-time run at 800 Hz instead of competing with its loop
+            # for a wake-up per message (rclpy's SingleThreadedExecutor could not).
+            self.executor = StaticExecutor(context=self.context,
+                                           wake_period_s=RECORDER_WAKE_S)
+            self.executor.add_node(self.node)
+        except BaseException as error:  # noqa: BLE001 - handed to the constructor
+            self._error = error
+            self._ready.set()
+            return
+        self._ready.set()
         while not self._stop.is_set() and self.context.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
@@ -246,10 +275,18 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         listeners = len(scenario['processes']) - 1 + (1 if record else 0)
         primary_spec['parameters'].setdefault('min_measurement_subscribers', max(1, listeners))
     stamp = time.strftime('%Y%m%d-%H%M%S')
+    priorities = {n: int(p.get('realtime_priority', 0))
+                  for n, p in scenario['processes'].items()}
+    recorder_priority = int(scenario.get('recorder_realtime_priority', 0))
+    fifo = (any(priorities.values()) or recorder_priority > 0) and fifo_permitted()
+    if (any(priorities.values()) or recorder_priority > 0) and not fifo:
+        sys.stderr.write(f'[run {name}] SCHED_FIFO is not permitted here (needs root or '
+                         'CAP_SYS_NICE): the realtime_priority processes and the recorder '
+                         'run at normal priority\n')
     recorder = None
     if record:
         output = output or Path('bags') / f'{name}-{stamp}'
-        recorder = RunRecorder(output)
+        recorder = RunRecorder(output, recorder_priority if fifo else 0)
         work = output
     else:
         work = Path(tempfile.mkdtemp(prefix=f'{name}-'))
@@ -262,13 +299,6 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
     duration = scenario['processes'][primary]['parameters'].get('duration_s')
     codes: dict[str, int] = {}
     timed_out = False
-    priorities = {n: int(p.get('realtime_priority', 0))
-                  for n, p in scenario['processes'].items()}
-    fifo = any(priorities.values()) and fifo_permitted()
-    if any(priorities.values()) and not fifo:
-        sys.stderr.write(f'[run {name}] SCHED_FIFO is not permitted here (needs root or '
-                         'CAP_SYS_NICE): the realtime_priority processes run at normal '
-                         'priority\n')
     try:
         order = [n for n in scenario['processes'] if n != primary] + [primary]
         for proc_name in order:
@@ -325,6 +355,8 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         summary['wall_time_s'] = wall
         summary['steps_per_second'] = float(samples) / wall if wall > 0 else float('nan')
     summary['realtime_priorities'] = {n: p for n, p in priorities.items() if p and fifo}
+    if recorder is not None and recorder_priority and fifo:
+        summary['realtime_priorities']['recorder'] = recorder_priority
     summary['exit_codes'] = codes
     summary['timed_out'] = timed_out
     summary['ok'] = (not timed_out) and all(c == 0 for c in codes.values())

@@ -3,12 +3,15 @@ description: >-
   The closed_loop_fd loop (FD beam, K = 10, PD with the fd10 settings) in real time at
   800 Hz: the plant steps on the wall clock (deadline scheduler) and a command that has not
   arrived by the next sample is a deadline miss; the controller's watchdog trips after 2
-  sample periods. Plant and controller run under SCHED_FIFO 50 where the system allows it,
-  with 200-sample writer histories; the differentiator, one-mode, USDE and multi-mode
+  sample periods. Plant and controller run under SCHED_FIFO 50 where the system allows it
+  (the runner's recorder at 40), with 200-sample writer histories; the differentiator, one-mode, USDE and multi-mode
   estimators run beside them at normal priority. bench/bench_closed_loop_realtime.py
   measures the same loop for 60 s without the recorder.
 primary: plant
 timeout_s: 300
+# The recorder thread above the estimators and below the loop: it keeps up with the plant's
+# 200-sample writer history whatever else runs.
+recorder_realtime_priority: 40
 processes:
   controller:
     module: beam_control.controller_node
