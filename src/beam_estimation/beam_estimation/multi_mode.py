@@ -91,12 +91,20 @@ the rescaling is exact. They must form n complex pairs in the open left half pla
 zeta < 0.99 (:data:`MAX_DAMPING_RATIO`); a coefficient <= 0 rules that out (its roots are
 not all in the open left half plane), and such a Theta_hat is rejected before the
 eigenvalues are computed. Then omega_i = |p_i| and zeta_i = -Re p_i / |p_i|, sorted by
-omega. b_bar is the Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i prod_(j != i)
-(s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar = [-2, 2] that is exactly
-(4.10)-(4.11). If the roots fail the test, the estimator publishes the last valid modal
-values (zeros before the first) and sets ``modal_valid`` to 0. The published vector is
-always finite. ``modal_every_n_samples`` = N > 1 runs the extraction only at every N-th
-sample and holds the modal channels in between (:class:`EstimatorSettings`).
+omega. For n = 2 the scaled quartic is first factored into s^2 + b_i s + c_i by Newton's
+method (:func:`quartic_factors_one`, from the undamped factors of its even part), which
+costs a fraction of the eigenvalues: omega_i = sqrt(c_i), Re p_i = -b_i / 2. It is accepted
+after an update of at most 1e-10 relative in every unknown (quadratic convergence: the
+factors are then exact to rounding; they agree with the companion eigenvalues to 4e-14 over
+the Table 4.1 runs) and if both factors are modes (0 < b_i < 2 * 0.99 sqrt(c_i)). Otherwise
+(close or multiple modes, real roots, no convergence in 8 updates) the companion
+eigenvalues decide, as for n = 1 and 3. b_bar is the Moore-Penrose solution of N(s) = sum_i
+W_i(L) b_bar_i prod_(j != i) (s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar =
+[-2, 2] that is exactly (4.10)-(4.11). If the roots fail the test, the estimator publishes
+the last valid modal values (zeros before the first) and sets ``modal_valid`` to 0. The
+published vector is always finite. ``modal_every_n_samples`` = N > 1 runs the extraction
+only at every N-th sample and holds the modal channels in between
+(:class:`EstimatorSettings`).
 
 Excitation monitor and freezing. ``lambda_min_P`` is lambda_min(P) of (4.12), Lemma 4.1's
 test. P mixes units, so its value depends on the units of u and y. With the Table 4.1 data
@@ -169,6 +177,9 @@ out as pairs with zeta = 1 - O(eps^(1/2n))."""
 
 _COMPLEX_PAIR_TOLERANCE = math.sqrt(1.0 - MAX_DAMPING_RATIO ** 2)
 """A root counts as one of a mode pair if |Im p| > this times |p|, i.e. zeta < 0.99."""
+
+_FACTOR_DAMPING_LIMIT = 2.0 * MAX_DAMPING_RATIO
+"""A quadratic factor s^2 + b s + c is a mode if 0 < b < this times sqrt(c) (zeta < 0.99)."""
 
 _MAX_EXPONENT = 1000
 """A root size beyond 2^(+-1000) rad/s is no mode (and its squares would not be finite)."""
@@ -354,23 +365,34 @@ class _ModalExtractor:
         exponent = self._exponents(np.where(finite[:, None], a, 0.0))
         finite &= np.abs(exponent) < _MAX_EXPONENT
         exponent = np.where(finite, exponent, 0)
+        scale = np.ldexp(1.0, exponent)[:, None]
         scaled = np.ldexp(a[finite], -exponent[finite, None] * self.powers)  # exact
+        omega = np.full((count, n), np.nan)
+        real = np.full((count, n), np.nan)
+        valid = np.zeros(count, dtype=bool)
+        remaining = np.flatnonzero(finite)          # rows for the companion eigenvalues
+        if n == 2 and remaining.size:
+            factored, pairs = self._factored_modes(scaled)
+            rows_done = remaining[factored]
+            omega[rows_done] = pairs[:, 0::2] * scale[rows_done]
+            real[rows_done] = pairs[:, 1::2] * scale[rows_done]
+            valid[rows_done] = True
+            remaining, scaled = remaining[~factored], scaled[~factored]
         companion = np.repeat(self.companion[None], scaled.shape[0], axis=0)
         companion[:, 0, :] = -scaled
-        roots = np.full((count, order), np.nan + 0j)
-        roots[finite] = _eigenvalues(companion)         # of the polynomial in s / 2^e
+        roots = _eigenvalues(companion)                 # of the polynomial in s / 2^e
         magnitude = np.abs(roots)
         imag = roots.imag
         tolerance = _COMPLEX_PAIR_TOLERANCE * magnitude
-        valid = (finite & ((imag > tolerance).sum(axis=1) == n)
-                 & ((imag < -tolerance).sum(axis=1) == n)
-                 & (roots.real < 0.0).all(axis=1) & np.isfinite(magnitude).all(axis=1))
+        valid[remaining] = (((imag > tolerance).sum(axis=1) == n)
+                            & ((imag < -tolerance).sum(axis=1) == n)
+                            & (roots.real < 0.0).all(axis=1)
+                            & np.isfinite(magnitude).all(axis=1))
         # Upper-half roots sorted by |p|: the modes in order of frequency (ties: lower index).
         key = np.where(imag > tolerance, magnitude, np.inf)
         pick = np.argsort(key, axis=1, kind='stable')[:, :n]
-        scale = np.ldexp(1.0, exponent)[:, None]
-        omega = np.take_along_axis(magnitude, pick, axis=1) * scale
-        real = np.take_along_axis(roots.real, pick, axis=1) * scale
+        omega[remaining] = np.take_along_axis(magnitude, pick, axis=1) * scale[remaining]
+        real[remaining] = np.take_along_axis(roots.real, pick, axis=1) * scale[remaining]
         zeta = -real / omega
         columns = _design_columns([-2.0 * real[:, j] for j in range(n)],
                                   [omega[:, j] * omega[:, j] for j in range(n)],
@@ -381,6 +403,22 @@ class _ModalExtractor:
         valid &= np.isfinite(gain_array).all(axis=1) & np.isfinite(zeta).all(axis=1)
         values[valid] = np.concatenate([omega, zeta, gain_array], axis=1)[valid]
         return values, valid
+
+    @staticmethod
+    def _factored_modes(scaled: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+        """n = 2, scaled coefficients (K, 4): where the quadratic factors converge and are
+        two modes, (omega_1, Re p_1, omega_2, Re p_2) in s / 2^e, sorted by omega (ties keep
+        the factor order). The same operations as :meth:`_two_modes`."""
+        b1, c1, b2, c2, factored = quartic_factors(*scaled.T)
+        root_1, root_2 = np.sqrt(c1), np.sqrt(c2)
+        limit = _FACTOR_DAMPING_LIMIT
+        factored &= ((c1 > 0.0) & (c2 > 0.0) & (b1 > 0.0) & (b2 > 0.0)
+                     & (b1 < limit * root_1) & (b2 < limit * root_2))
+        first = np.stack([root_1, -0.5 * b1], axis=1)[factored]
+        second = np.stack([root_2, -0.5 * b2], axis=1)[factored]
+        swap = (second[:, 0] < first[:, 0])[:, None]
+        return factored, np.concatenate([np.where(swap, second, first),
+                                         np.where(swap, first, second)], axis=1)
 
     def one(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
         """:meth:`__call__` for a single Theta (4n - 1 floats), in Python floats where it can:
@@ -426,6 +464,27 @@ class _ModalExtractor:
             return self._invalid
         return tuple(omega + zeta + gains), True
 
+    def _companion_modes(self, s1: float, s2: float, s3: float, s4: float, scale: float
+                         ) -> list[tuple[float, float]] | None:
+        """n = 2: [(omega, Re p)] of the two upper-half roots from the companion eigenvalues
+        of the scaled polynomial, or None if they are not two modes."""
+        companion = self._companion
+        companion[0] = (-s1, -s2, -s3, -s4)
+        roots = _eigenvalues(companion)
+        upper = []
+        lower = 0
+        for root, size in zip(roots.tolist(), np.abs(roots).tolist()):
+            if not (root.real < 0.0 and size < math.inf):
+                return None
+            bound = _COMPLEX_PAIR_TOLERANCE * size
+            if root.imag > bound:
+                upper.append((size * scale, root.real * scale))
+            elif root.imag < -bound:
+                lower += 1
+        if len(upper) != 2 or lower != 2:
+            return None
+        return upper
+
     def _two_modes(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
         """:meth:`one` for n = 2, written out: the same operations."""
         k1, k2, k3, k4 = self.k_list
@@ -442,23 +501,26 @@ class _ModalExtractor:
         if not -_MAX_EXPONENT < exponent < _MAX_EXPONENT:
             return self._invalid
         ldexp = math.ldexp
-        companion = self._companion
-        companion[0] = (-ldexp(a1, -exponent), -ldexp(a2, -2 * exponent),
-                        -ldexp(a3, -3 * exponent), -ldexp(a4, -4 * exponent))
-        roots = _eigenvalues(companion)
+        s1, s2 = ldexp(a1, -exponent), ldexp(a2, -2 * exponent)
+        s3, s4 = ldexp(a3, -3 * exponent), ldexp(a4, -4 * exponent)
         scale = ldexp(1.0, exponent)
-        upper = []
-        lower = 0
-        for root, size in zip(roots.tolist(), np.abs(roots).tolist()):
-            if not (root.real < 0.0 and size < math.inf):
+        factors = quartic_factors_one(s1, s2, s3, s4)
+        upper = None
+        if factors is not None:
+            b1, c1, b2, c2 = factors
+            limit = _FACTOR_DAMPING_LIMIT
+            if c1 > 0.0 and c2 > 0.0 and b1 > 0.0 and b2 > 0.0:
+                root_1, root_2 = math.sqrt(c1), math.sqrt(c2)
+                if b1 < limit * root_1 and b2 < limit * root_2:
+                    first, second = (root_1, -0.5 * b1), (root_2, -0.5 * b2)
+                    if second[0] < first[0]:
+                        first, second = second, first
+                    upper = [(first[0] * scale, first[1] * scale),
+                             (second[0] * scale, second[1] * scale)]
+        if upper is None:
+            upper = self._companion_modes(s1, s2, s3, s4, scale)
+            if upper is None:
                 return self._invalid
-            bound = _COMPLEX_PAIR_TOLERANCE * size
-            if root.imag > bound:
-                upper.append((size * scale, root.real * scale))
-            elif root.imag < -bound:
-                lower += 1
-        if len(upper) != 2 or lower != 2:
-            return self._invalid
         (omega_1, real_1), (omega_2, real_2) = upper
         if omega_2 < omega_1:
             omega_1, real_1, omega_2, real_2 = omega_2, real_2, omega_1, real_1
@@ -588,6 +650,139 @@ def _householder_two(first: list, second: list, right: list, sqrt: Callable,
     second_gain = (b1 - projection * w0) / beta
     first_gain = (b0 - c0 * second_gain) / alpha
     return [first_gain / norm_1, second_gain / norm_2]
+
+
+# Quadratic factors of the n = 2 denominator. The companion eigenvalues cost about 4 us a
+# polynomial (LAPACK's dgeev, in step and batch alike); Newton's method on the factors
+# s^4 + a1 s^3 + a2 s^2 + a3 s + a4 = (s^2 + b1 s + c1)(s^2 + b2 s + c2) costs a fraction of
+# that in floats and vectorises exactly. It starts from the factors of the even part
+# (s^4 + a2 s^2 + a4, the undamped modes) and stops after the update that changed every
+# unknown by at most _FACTOR_TOLERANCE relative: Newton converges quadratically, so the
+# result is then within rounding of the exact factors. Where it does not converge (close or
+# multiple modes, real roots) the caller falls back to the companion eigenvalues.
+
+_FACTOR_TOLERANCE = 1e-10
+"""Relative size of the last Newton update at which the factors are accepted."""
+
+_FACTOR_ITERATIONS = 8
+"""Newton updates tried before falling back to the companion eigenvalues."""
+
+
+def _factor_newton_step(a1: Any, a2: Any, a3: Any, a4: Any, b1: Any, c1: Any, b2: Any,
+                        c2: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """One Newton update of the factors (floats, or arrays elementwise, the same operations).
+
+    Returns (b1, c1, b2, c2, converged). The Jacobian of the four coefficient equations,
+    reduced by the first (b1 + b2 = a1), is the 3 x 3 system solved here by Cramer's rule;
+    its determinant is the resultant of the two factors, zero only for a common root.
+    Floats: ZeroDivisionError for a zero determinant.
+    """
+    f1 = b1 + b2 - a1
+    r2 = b1 * f1 - (c1 + c2 + b1 * b2 - a2)
+    r3 = c1 * f1 - (b1 * c2 + b2 * c1 - a3)
+    r4 = a4 - c1 * c2
+    d = b2 - b1
+    g = c2 - c1
+    e = b2 * c1 - b1 * c2
+    det = d * e + g * g
+    step_b1 = (r2 * e + r3 * g - r4 * d) / det
+    step_c1 = (d * (r3 * c1 - b1 * r4) + g * (r4 - r2 * c1)) / det
+    step_c2 = (d * (b2 * r4 - r3 * c2) + g * (r2 * c2 - r4)) / det
+    step_b2 = -f1 - step_b1
+    b1, c1, b2, c2 = b1 + step_b1, c1 + step_c1, b2 + step_b2, c2 + step_c2
+    tolerance = _FACTOR_TOLERANCE
+    converged = ((abs(step_b1) <= tolerance * abs(b1)) & (abs(step_c1) <= tolerance * abs(c1))
+                 & (abs(step_b2) <= tolerance * abs(b2))
+                 & (abs(step_c2) <= tolerance * abs(c2)))
+    return b1, c1, b2, c2, converged
+
+
+def _factor_start(a1: Any, a2: Any, a3: Any, a4: Any, root: Any) -> tuple[Any, Any, Any, Any]:
+    """Factors (b1, c1, b2, c2) for given c1 + c2 and c1 c2 = a4, root = sqrt((c1 + c2)^2 -
+    4 a4) > 0 (c1 < c2, the larger found without cancellation), b1 and b2 from the odd
+    coefficients (a1 = b1 + b2, a3 = b1 c2 + b2 c1) for those c. Called with c1 + c2 = a2
+    (the undamped modes of the even part s^4 + a2 s^2 + a4), then once with c1 + c2 =
+    a2 - b1 b2, which leaves an error of about 1e-8 for lightly damped modes; floats:
+    ZeroDivisionError for c1 = c2."""
+    c2 = 0.5 * (a2 + root)
+    c1 = a4 / c2
+    b1 = (a3 - a1 * c1) / (c2 - c1)
+    return b1, c1, a1 - b1, c2
+
+
+def quartic_factors_one(a1: float, a2: float, a3: float, a4: float
+                        ) -> tuple[float, float, float, float] | None:
+    """(b1, c1, b2, c2) with s^4 + a1 s^3 + a2 s^2 + a3 s + a4 = (s^2 + b1 s + c1)
+    (s^2 + b2 s + c2), by Newton's method in floats; None where it does not converge.
+
+    Meant for positive coefficients of size about one (the caller scales s by a power of
+    two). :func:`quartic_factors` does the same for arrays, bit for bit.
+    """
+    discriminant = a2 * a2 - 4.0 * a4
+    if not discriminant > 0.0:
+        return None
+    try:
+        b1, c1, b2, c2 = _factor_start(a1, a2, a3, a4, math.sqrt(discriminant))
+        total = a2 - b1 * b2
+        discriminant = total * total - 4.0 * a4
+        if not discriminant > 0.0:
+            return None
+        b1, c1, b2, c2 = _factor_start(a1, total, a3, a4, math.sqrt(discriminant))
+        for _ in range(_FACTOR_ITERATIONS):
+            b1, c1, b2, c2, converged = _factor_newton_step(a1, a2, a3, a4, b1, c1, b2, c2)
+            if converged:
+                return b1, c1, b2, c2
+    except ZeroDivisionError:
+        pass
+    return None
+
+
+def quartic_factors(a1: FloatArray, a2: FloatArray, a3: FloatArray, a4: FloatArray
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
+                               NDArray[np.bool_]]:
+    """:func:`quartic_factors_one` for arrays (K,): (b1, c1, b2, c2, converged), the same
+    operations row by row (a row stops where the float version returns). The caller sets
+    np.errstate."""
+    count = a1.shape[0]
+    out = [np.full(count, np.nan) for _ in range(4)]
+    converged = np.zeros(count, dtype=bool)
+    rows = np.arange(count)
+    coefficients = (a1, a2, a3, a4)
+    total = a2
+    factors: list[FloatArray] = []
+    for _ in range(2):                  # the start of the float version, twice
+        discriminant = total * total - 4.0 * coefficients[3]
+        keep = discriminant > 0.0
+        rows, total, discriminant = rows[keep], total[keep], discriminant[keep]
+        coefficients = tuple(values[keep] for values in coefficients)
+        factors = list(_factor_start(coefficients[0], total, coefficients[2], coefficients[3],
+                                     np.sqrt(discriminant)))
+        # Where the float version divides by zero.
+        _, c1, _, c2 = factors
+        keep = (c2 != 0.0) & (c2 - c1 != 0.0)
+        rows = rows[keep]
+        coefficients = tuple(values[keep] for values in coefficients)
+        factors = [values[keep] for values in factors]
+        total = coefficients[1] - factors[0] * factors[2]
+    # The float version stops at a zero determinant (ZeroDivisionError) and at convergence.
+    for _ in range(_FACTOR_ITERATIONS):
+        if not rows.size:
+            break
+        b1, c1, b2, c2 = factors
+        d, g = b2 - b1, c2 - c1
+        alive = (d * (b2 * c1 - b1 * c2) + g * g) != 0.0
+        *factors, done = _factor_newton_step(*coefficients, *factors)
+        done &= alive
+        if done.any():
+            finished = rows[done]
+            for target, values in zip(out, factors):
+                target[finished] = values[done]
+            converged[finished] = True
+        keep = alive & ~done
+        rows = rows[keep]
+        coefficients = tuple(values[keep] for values in coefficients)
+        factors = [values[keep] for values in factors]
+    return out[0], out[1], out[2], out[3], converged
 
 
 def extract_modal_parameters(theta: ArrayLike, n_modes: int, filter_pole_rad_s: float = 100.0,
