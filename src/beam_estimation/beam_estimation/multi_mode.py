@@ -94,17 +94,18 @@ eigenvalues are computed. Then omega_i = |p_i| and zeta_i = -Re p_i / |p_i|, sor
 omega. For n = 2 the scaled quartic is first factored into s^2 + b_i s + c_i by Newton's
 method (:func:`quartic_factors_one`, from the undamped factors of its even part), which
 costs a fraction of the eigenvalues: omega_i = sqrt(c_i), Re p_i = -b_i / 2. It is accepted
-after an update of at most 1e-10 relative in every unknown (quadratic convergence: the
-factors are then exact to rounding; they agree with the companion eigenvalues to 4e-14 over
-the Table 4.1 runs) and if both factors are modes (0 < b_i < 2 * 0.99 sqrt(c_i)). Otherwise
-(close or multiple modes, real roots, no convergence in 8 updates) the companion
-eigenvalues decide, as for n = 1 and 3. b_bar is the Moore-Penrose solution of N(s) = sum_i
-W_i(L) b_bar_i prod_(j != i) (s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar =
-[-2, 2] that is exactly (4.10)-(4.11). If the roots fail the test, the estimator publishes
-the last valid modal values (zeros before the first) and sets ``modal_valid`` to 0. The
-published vector is always finite. ``modal_every_n_samples`` = N > 1 runs the extraction
-only at every N-th sample and holds the modal channels in between
-(:class:`EstimatorSettings`).
+once the product of the factors reproduces every coefficient to 32 rounding errors of its
+terms (a backward error as small as that of a backward stable root finder; Newton converges
+quadratically, and from that start one update gets there on the Table 4.1 data),
+and if both factors are modes (0 < b_i < 2 * 0.99 sqrt(c_i)). Omega and zeta then agree
+with the companion eigenvalues to 5e-14 over the Table 4.1 runs. Otherwise (close or
+multiple modes, real roots, no convergence in 7 updates) the companion eigenvalues decide,
+as for n = 1 and 3. b_bar is the Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i
+prod_(j != i) (s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar = [-2, 2] that
+is exactly (4.10)-(4.11). If the roots fail the test, the estimator publishes the last
+valid modal values (zeros before the first) and sets ``modal_valid`` to 0. The published
+vector is always finite. ``modal_every_n_samples`` = N > 1 runs the extraction only at
+every N-th sample and holds the modal channels in between (:class:`EstimatorSettings`).
 
 Excitation monitor and freezing. ``lambda_min_P`` is lambda_min(P) of (4.12), Lemma 4.1's
 test. P mixes units, so its value depends on the units of u and y. With the Table 4.1 data
@@ -505,25 +506,25 @@ class _ModalExtractor:
         s3, s4 = ldexp(a3, -3 * exponent), ldexp(a4, -4 * exponent)
         scale = ldexp(1.0, exponent)
         factors = quartic_factors_one(s1, s2, s3, s4)
-        upper = None
+        modes = False
         if factors is not None:
             b1, c1, b2, c2 = factors
-            limit = _FACTOR_DAMPING_LIMIT
             if c1 > 0.0 and c2 > 0.0 and b1 > 0.0 and b2 > 0.0:
                 root_1, root_2 = math.sqrt(c1), math.sqrt(c2)
-                if b1 < limit * root_1 and b2 < limit * root_2:
-                    first, second = (root_1, -0.5 * b1), (root_2, -0.5 * b2)
-                    if second[0] < first[0]:
-                        first, second = second, first
-                    upper = [(first[0] * scale, first[1] * scale),
-                             (second[0] * scale, second[1] * scale)]
-        if upper is None:
+                limit = _FACTOR_DAMPING_LIMIT
+                modes = b1 < limit * root_1 and b2 < limit * root_2
+        if modes:
+            if root_2 < root_1:             # by frequency; ties keep the factor order
+                root_1, b1, root_2, b2 = root_2, b2, root_1, b1
+            omega_1, real_1 = root_1 * scale, (-0.5 * b1) * scale
+            omega_2, real_2 = root_2 * scale, (-0.5 * b2) * scale
+        else:
             upper = self._companion_modes(s1, s2, s3, s4, scale)
             if upper is None:
                 return self._invalid
-        (omega_1, real_1), (omega_2, real_2) = upper
-        if omega_2 < omega_1:
-            omega_1, real_1, omega_2, real_2 = omega_2, real_2, omega_1, real_1
+            (omega_1, real_1), (omega_2, real_2) = upper
+            if omega_2 < omega_1:
+                omega_1, real_1, omega_2, real_2 = omega_2, real_2, omega_1, real_1
         shape_1, shape_2 = self.shape_list
         try:
             zeta_1, zeta_2 = -real_1 / omega_1, -real_2 / omega_2
@@ -656,31 +657,49 @@ def _householder_two(first: list, second: list, right: list, sqrt: Callable,
 # polynomial (LAPACK's dgeev, in step and batch alike); Newton's method on the factors
 # s^4 + a1 s^3 + a2 s^2 + a3 s + a4 = (s^2 + b1 s + c1)(s^2 + b2 s + c2) costs a fraction of
 # that in floats and vectorises exactly. It starts from the factors of the even part
-# (s^4 + a2 s^2 + a4, the undamped modes) and stops after the update that changed every
-# unknown by at most _FACTOR_TOLERANCE relative: Newton converges quadratically, so the
-# result is then within rounding of the exact factors. Where it does not converge (close or
-# multiple modes, real roots) the caller falls back to the companion eigenvalues.
+# (s^4 + a2 s^2 + a4, the undamped modes) and stops at factors whose product has every
+# coefficient within _FACTOR_BACKWARD_ERROR of the given one, relative to the terms that
+# make it up: the factors are then those of a polynomial that differs from the given one by
+# a few rounding errors of its coefficients, the accuracy of a backward stable root finder.
+# Where it does not get there (close or multiple modes, real roots) the caller falls back to
+# the companion eigenvalues.
 
-_FACTOR_TOLERANCE = 1e-10
-"""Relative size of the last Newton update at which the factors are accepted."""
+_FACTOR_BACKWARD_ERROR = 32.0 * np.finfo(float).eps
+"""Accepted residual of each coefficient equation, relative to the sum of its terms."""
 
 _FACTOR_ITERATIONS = 8
-"""Newton updates tried before falling back to the companion eigenvalues."""
+"""Residual tests (each but the last followed by a Newton update) before the fallback."""
 
 
-def _factor_newton_step(a1: Any, a2: Any, a3: Any, a4: Any, b1: Any, c1: Any, b2: Any,
-                        c2: Any) -> tuple[Any, Any, Any, Any, Any]:
-    """One Newton update of the factors (floats, or arrays elementwise, the same operations).
-
-    Returns (b1, c1, b2, c2, converged). The Jacobian of the four coefficient equations,
-    reduced by the first (b1 + b2 = a1), is the 3 x 3 system solved here by Cramer's rule;
-    its determinant is the resultant of the two factors, zero only for a common root.
-    Floats: ZeroDivisionError for a zero determinant.
-    """
+def _factor_residuals(a1: Any, a2: Any, a3: Any, a4: Any, b1: Any, c1: Any, b2: Any,
+                      c2: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """Residuals (f1, f2, f3, f4) of the coefficient equations of the factors, and whether
+    all are within :data:`_FACTOR_BACKWARD_ERROR` (floats, or arrays elementwise)."""
     f1 = b1 + b2 - a1
-    r2 = b1 * f1 - (c1 + c2 + b1 * b2 - a2)
-    r3 = c1 * f1 - (b1 * c2 + b2 * c1 - a3)
-    r4 = a4 - c1 * c2
+    product = b1 * b2
+    f2 = c1 + c2 + product - a2
+    first, second = b1 * c2, b2 * c1
+    f3 = first + second - a3
+    constant = c1 * c2
+    f4 = constant - a4
+    bound = _FACTOR_BACKWARD_ERROR
+    small = ((abs(f1) <= bound * (abs(b1) + abs(b2) + abs(a1)))
+             & (abs(f2) <= bound * (abs(c1) + abs(c2) + abs(product) + abs(a2)))
+             & (abs(f3) <= bound * (abs(first) + abs(second) + abs(a3)))
+             & (abs(f4) <= bound * (abs(constant) + abs(a4))))
+    return f1, f2, f3, f4, small
+
+
+def _factor_update(b1: Any, c1: Any, b2: Any, c2: Any, f1: Any, f2: Any, f3: Any, f4: Any
+                   ) -> tuple[Any, Any, Any, Any]:
+    """One Newton update of the factors from their residuals (floats, or arrays elementwise,
+    the same operations). The Jacobian of the four equations, reduced by the first
+    (b1 + b2 = a1), is the 3 x 3 system solved here by Cramer's rule; its determinant
+    (:func:`_factor_determinant`) is the resultant of the two factors, zero only for a
+    common root. Floats: ZeroDivisionError for a zero determinant."""
+    r2 = b1 * f1 - f2
+    r3 = c1 * f1 - f3
+    r4 = -f4
     d = b2 - b1
     g = c2 - c1
     e = b2 * c1 - b1 * c2
@@ -688,13 +707,14 @@ def _factor_newton_step(a1: Any, a2: Any, a3: Any, a4: Any, b1: Any, c1: Any, b2
     step_b1 = (r2 * e + r3 * g - r4 * d) / det
     step_c1 = (d * (r3 * c1 - b1 * r4) + g * (r4 - r2 * c1)) / det
     step_c2 = (d * (b2 * r4 - r3 * c2) + g * (r2 * c2 - r4)) / det
-    step_b2 = -f1 - step_b1
-    b1, c1, b2, c2 = b1 + step_b1, c1 + step_c1, b2 + step_b2, c2 + step_c2
-    tolerance = _FACTOR_TOLERANCE
-    converged = ((abs(step_b1) <= tolerance * abs(b1)) & (abs(step_c1) <= tolerance * abs(c1))
-                 & (abs(step_b2) <= tolerance * abs(b2))
-                 & (abs(step_c2) <= tolerance * abs(c2)))
-    return b1, c1, b2, c2, converged
+    return b1 + step_b1, c1 + step_c1, b2 + (-f1 - step_b1), c2 + step_c2
+
+
+def _factor_determinant(b1: Any, c1: Any, b2: Any, c2: Any) -> Any:
+    """The determinant of :func:`_factor_update`, with its operations."""
+    d = b2 - b1
+    g = c2 - c1
+    return d * (b2 * c1 - b1 * c2) + g * g
 
 
 def _factor_start(a1: Any, a2: Any, a3: Any, a4: Any, root: Any) -> tuple[Any, Any, Any, Any]:
@@ -713,25 +733,59 @@ def _factor_start(a1: Any, a2: Any, a3: Any, a4: Any, root: Any) -> tuple[Any, A
 def quartic_factors_one(a1: float, a2: float, a3: float, a4: float
                         ) -> tuple[float, float, float, float] | None:
     """(b1, c1, b2, c2) with s^4 + a1 s^3 + a2 s^2 + a3 s + a4 = (s^2 + b1 s + c1)
-    (s^2 + b2 s + c2), by Newton's method in floats; None where it does not converge.
+    (s^2 + b2 s + c2) to a backward error of :data:`_FACTOR_BACKWARD_ERROR`, by Newton's
+    method in floats; None where it does not get there.
 
     Meant for positive coefficients of size about one (the caller scales s by a power of
-    two). :func:`quartic_factors` does the same for arrays, bit for bit.
+    two). :func:`_factor_start`, :func:`_factor_residuals` and :func:`_factor_update`
+    written out, which :func:`quartic_factors` calls for arrays: the same operations, so
+    the same bits.
     """
     discriminant = a2 * a2 - 4.0 * a4
     if not discriminant > 0.0:
         return None
+    sqrt = math.sqrt
     try:
-        b1, c1, b2, c2 = _factor_start(a1, a2, a3, a4, math.sqrt(discriminant))
+        c2 = 0.5 * (a2 + sqrt(discriminant))
+        c1 = a4 / c2
+        b1 = (a3 - a1 * c1) / (c2 - c1)
+        b2 = a1 - b1
         total = a2 - b1 * b2
         discriminant = total * total - 4.0 * a4
         if not discriminant > 0.0:
             return None
-        b1, c1, b2, c2 = _factor_start(a1, total, a3, a4, math.sqrt(discriminant))
-        for _ in range(_FACTOR_ITERATIONS):
-            b1, c1, b2, c2, converged = _factor_newton_step(a1, a2, a3, a4, b1, c1, b2, c2)
-            if converged:
+        c2 = 0.5 * (total + sqrt(discriminant))
+        c1 = a4 / c2
+        b1 = (a3 - a1 * c1) / (c2 - c1)
+        b2 = a1 - b1
+        bound = _FACTOR_BACKWARD_ERROR
+        last = _FACTOR_ITERATIONS - 1
+        for iteration in range(_FACTOR_ITERATIONS):
+            f1 = b1 + b2 - a1
+            product = b1 * b2
+            f2 = c1 + c2 + product - a2
+            first, second = b1 * c2, b2 * c1
+            f3 = first + second - a3
+            constant = c1 * c2
+            f4 = constant - a4
+            if (abs(f1) <= bound * (abs(b1) + abs(b2) + abs(a1))
+                    and abs(f2) <= bound * (abs(c1) + abs(c2) + abs(product) + abs(a2))
+                    and abs(f3) <= bound * (abs(first) + abs(second) + abs(a3))
+                    and abs(f4) <= bound * (abs(constant) + abs(a4))):
                 return b1, c1, b2, c2
+            if iteration == last:
+                break
+            r2 = b1 * f1 - f2
+            r3 = c1 * f1 - f3
+            r4 = -f4
+            d = b2 - b1
+            g = c2 - c1
+            e = b2 * c1 - b1 * c2
+            det = d * e + g * g
+            step_b1 = (r2 * e + r3 * g - r4 * d) / det
+            step_c1 = (d * (r3 * c1 - b1 * r4) + g * (r4 - r2 * c1)) / det
+            step_c2 = (d * (b2 * r4 - r3 * c2) + g * (r2 * c2 - r4)) / det
+            b1, c1, b2, c2 = b1 + step_b1, c1 + step_c1, b2 + (-f1 - step_b1), c2 + step_c2
     except ZeroDivisionError:
         pass
     return None
@@ -764,24 +818,26 @@ def quartic_factors(a1: FloatArray, a2: FloatArray, a3: FloatArray, a4: FloatArr
         coefficients = tuple(values[keep] for values in coefficients)
         factors = [values[keep] for values in factors]
         total = coefficients[1] - factors[0] * factors[2]
-    # The float version stops at a zero determinant (ZeroDivisionError) and at convergence.
-    for _ in range(_FACTOR_ITERATIONS):
+    # The float version stops at a small residual and at a zero determinant
+    # (ZeroDivisionError).
+    for iteration in range(_FACTOR_ITERATIONS):
         if not rows.size:
             break
-        b1, c1, b2, c2 = factors
-        d, g = b2 - b1, c2 - c1
-        alive = (d * (b2 * c1 - b1 * c2) + g * g) != 0.0
-        *factors, done = _factor_newton_step(*coefficients, *factors)
-        done &= alive
-        if done.any():
-            finished = rows[done]
+        *residuals, small = _factor_residuals(*coefficients, *factors)
+        if small.any():
+            finished = rows[small]
             for target, values in zip(out, factors):
-                target[finished] = values[done]
+                target[finished] = values[small]
             converged[finished] = True
-        keep = alive & ~done
+        keep = ~small
+        if iteration < _FACTOR_ITERATIONS - 1:
+            keep &= _factor_determinant(*factors) != 0.0
         rows = rows[keep]
         coefficients = tuple(values[keep] for values in coefficients)
         factors = [values[keep] for values in factors]
+        residuals = [values[keep] for values in residuals]
+        if iteration < _FACTOR_ITERATIONS - 1:
+            factors = list(_factor_update(*factors, *residuals))
     return out[0], out[1], out[2], out[3], converged
 
 
