@@ -668,7 +668,8 @@ _FACTOR_BACKWARD_ERROR = 32.0 * np.finfo(float).eps
 """Accepted residual of each coefficient equation, relative to the sum of its terms."""
 
 _FACTOR_ITERATIONS = 8
-"""Residual tests (each but the last followed by a Newton update) before the fallback."""
+"""Newton updates (7) and residual tests after them (7) before the fallback: the start is
+updated at once, as it is never within rounding of the factors of a damped mode."""
 
 
 def _factor_residuals(a1: Any, a2: Any, a3: Any, a4: Any, b1: Any, c1: Any, b2: Any,
@@ -768,7 +769,7 @@ def quartic_factors_one(a1: float, a2: float, a3: float, a4: float
             f3 = first + second - a3
             constant = c1 * c2
             f4 = constant - a4
-            if (abs(f1) <= bound * (abs(b1) + abs(b2) + abs(a1))
+            if iteration and (abs(f1) <= bound * (abs(b1) + abs(b2) + abs(a1))
                     and abs(f2) <= bound * (abs(c1) + abs(c2) + abs(product) + abs(a2))
                     and abs(f3) <= bound * (abs(first) + abs(second) + abs(a3))
                     and abs(f4) <= bound * (abs(constant) + abs(a4))):
@@ -824,6 +825,8 @@ def quartic_factors(a1: FloatArray, a2: FloatArray, a3: FloatArray, a4: FloatArr
         if not rows.size:
             break
         *residuals, small = _factor_residuals(*coefficients, *factors)
+        if not iteration:
+            small[:] = False            # the start is always updated once
         if small.any():
             finished = rows[small]
             for target, values in zip(out, factors):
