@@ -1,7 +1,7 @@
 """The quadratic factors of the n = 2 denominator (Newton's method, quartic_factors_one and
-quartic_factors) against exact cases, against the companion eigenvalues, and their fallback:
-where Newton does not converge, or the factors are not two modes, the extraction takes the
-companion eigenvalues as before."""
+quartic_factors) against exact cases and against the companion eigenvalues: the same modes,
+the same verdict (factors that are not two modes mean that the roots are not), and the
+fallback to the eigenvalues where Newton does not converge."""
 
 import math
 
@@ -117,8 +117,9 @@ def test_extraction_agrees_with_the_companion_eigenvalues() -> None:
 @pytest.mark.parametrize('case', ['close modes', 'real roots', 'overdamped pair',
                                   'multiple root', 'nearly undamped', 'nan'])
 def test_fallbacks(case: str) -> None:
-    """Where Newton does not converge or the factors are no modes, the companion eigenvalues
-    decide (as before): the same verdict and values, in float and array form alike."""
+    """Where Newton does not converge the companion eigenvalues decide; converged factors that
+    are not two modes are invalid: the verdict of the eigenvalues, in float and array form
+    alike."""
     if case == 'close modes':        # even part with complex roots: no start
         theta = theta_of_modes((100.0, 101.0), (0.3, 0.3))
     elif case == 'real roots':
@@ -168,3 +169,46 @@ def test_array_form_stops_where_the_float_form_does() -> None:
         if expected is not None:
             assert [f[index] for f in factors] == list(expected), row
     assert converged.any() and not converged.all()
+
+
+def test_verdict_agrees_with_the_companion_eigenvalues() -> None:
+    """Random quartics with positive coefficients (complex pairs and real roots, light to
+    heavy damping): valid exactly where np.roots finds two pairs with zeta < 0.99, away from
+    the boundary, and the same omega and zeta there."""
+    rng = np.random.default_rng(8)
+    extractor = multi_mode._ModalExtractor(2, POLE, None)
+    checked = {True: 0, False: 0}
+    for _ in range(400):
+        kind = rng.integers(3)
+        if kind == 0:          # two pairs, any damping up to 1.2
+            roots = []
+            for _ in range(2):
+                omega, zeta = rng.uniform(5.0, 400.0), rng.uniform(0.0, 1.2)
+                if zeta < 1.0:
+                    pair = omega * (-zeta + 1j * math.sqrt(1.0 - zeta ** 2))
+                    roots += [pair, pair.conjugate()]
+                else:
+                    roots += list(np.roots([1.0, 2 * zeta * omega, omega ** 2]))
+        elif kind == 1:        # one pair and two real roots
+            omega, zeta = rng.uniform(5.0, 400.0), rng.uniform(0.01, 0.9)
+            pair = omega * (-zeta + 1j * math.sqrt(1.0 - zeta ** 2))
+            roots = [pair, pair.conjugate(), -rng.uniform(5.0, 400.0), -rng.uniform(5.0, 400.0)]
+        else:                  # four real roots
+            roots = list(-rng.uniform(5.0, 400.0, 4))
+        denominator = np.real(np.poly(roots))
+        theta = parameters_from_transfer_function([1.0, 2.0, 3.0], denominator, POLE)
+        reference = np.roots(denominator)
+        upper = sorted((abs(r), -r.real / abs(r)) for r in reference if r.imag > 0)
+        zetas = [z for _, z in upper]
+        expected = len(upper) == 2 and max(zetas) < MAX_DAMPING_RATIO
+        if any(abs(z - MAX_DAMPING_RATIO) < 1e-6 for z in zetas) or any(
+                0.0 < abs(r.imag) < 1e-6 * abs(r) for r in reference):
+            continue           # too close to the boundary of the test to compare
+        values, valid = extractor.one(theta.tolist())
+        assert valid == expected, roots
+        if valid:
+            assert_allclose(values[:4], [upper[0][0], upper[1][0], zetas[0], zetas[1]],
+                            rtol=1e-9)
+        checked[valid] += 1
+    print(f'\nchecked {checked[True]} valid, {checked[False]} invalid')
+    assert checked[True] > 50 and checked[False] > 50

@@ -96,16 +96,19 @@ method (:func:`quartic_factors_one`, from the undamped factors of its even part)
 costs a fraction of the eigenvalues: omega_i = sqrt(c_i), Re p_i = -b_i / 2. It is accepted
 once the product of the factors reproduces every coefficient to 32 rounding errors of its
 terms (a backward error as small as that of a backward stable root finder; Newton converges
-quadratically, and from that start one update gets there on the Table 4.1 data),
-and if both factors are modes (0 < b_i < 2 * 0.99 sqrt(c_i)). Omega and zeta then agree
-with the companion eigenvalues to 5e-14 over the Table 4.1 runs. Otherwise (close or
-multiple modes, real roots, no convergence in 7 updates) the companion eigenvalues decide,
-as for n = 1 and 3. b_bar is the Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i
-prod_(j != i) (s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar = [-2, 2] that
-is exactly (4.10)-(4.11). If the roots fail the test, the estimator publishes the last
-valid modal values (zeros before the first) and sets ``modal_valid`` to 0. The published
-vector is always finite. ``modal_every_n_samples`` = N > 1 runs the extraction only at
-every N-th sample and holds the modal channels in between (:class:`EstimatorSettings`).
+quadratically, and from that start one update gets there on the Table 4.1 data), and its
+roots are the quartic's: two modes if both factors are (0 < b_i < 2 * 0.99 sqrt(c_i)),
+otherwise no valid Theta_hat. Omega and zeta agree with the companion eigenvalues to 5e-14
+relative on 60 s of the noise-free Table 4.1 excitation at 1 kHz; with the plant node's
+measurement noise, to 4e-16 in zeta absolute, which is 7e-12 relative where a transient
+zeta is 5e-5; the verdicts are the same. Where Newton does not converge in 7 updates (close
+or multiple modes) the companion eigenvalues decide, as for n = 1 and 3. b_bar is the
+Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i prod_(j != i) (s^2 + 2 zeta_j omega_j
+s + omega_j^2); for n = 2 with C_bar = [-2, 2] that is exactly (4.10)-(4.11). If the roots
+fail the test, the estimator publishes the last valid modal values (zeros before the first)
+and sets ``modal_valid`` to 0. The published vector is always finite.
+``modal_every_n_samples`` = N > 1 runs the extraction only at every N-th sample and holds
+the modal channels in between (:class:`EstimatorSettings`).
 
 Excitation monitor and freezing. ``lambda_min_P`` is lambda_min(P) of (4.12), Lemma 4.1's
 test. P mixes units, so its value depends on the units of u and y. With the Table 4.1 data
@@ -373,8 +376,8 @@ class _ModalExtractor:
         valid = np.zeros(count, dtype=bool)
         remaining = np.flatnonzero(finite)          # rows for the companion eigenvalues
         if n == 2 and remaining.size:
-            factored, pairs = self._factored_modes(scaled)
-            rows_done = remaining[factored]
+            factored, modes, pairs = self._factored_modes(scaled)
+            rows_done = remaining[modes]
             omega[rows_done] = pairs[:, 0::2] * scale[rows_done]
             real[rows_done] = pairs[:, 1::2] * scale[rows_done]
             valid[rows_done] = True
@@ -406,20 +409,22 @@ class _ModalExtractor:
         return values, valid
 
     @staticmethod
-    def _factored_modes(scaled: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
-        """n = 2, scaled coefficients (K, 4): where the quadratic factors converge and are
-        two modes, (omega_1, Re p_1, omega_2, Re p_2) in s / 2^e, sorted by omega (ties keep
-        the factor order). The same operations as :meth:`_two_modes`."""
+    def _factored_modes(scaled: FloatArray
+                        ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], FloatArray]:
+        """n = 2, scaled coefficients (K, 4): where the quadratic factors converge (K,),
+        where they are two modes (K,), and for those (omega_1, Re p_1, omega_2, Re p_2) in
+        s / 2^e, sorted by omega (ties keep the factor order). The same operations as
+        :meth:`_two_modes`."""
         b1, c1, b2, c2, factored = quartic_factors(*scaled.T)
         root_1, root_2 = np.sqrt(c1), np.sqrt(c2)
         limit = _FACTOR_DAMPING_LIMIT
-        factored &= ((c1 > 0.0) & (c2 > 0.0) & (b1 > 0.0) & (b2 > 0.0)
-                     & (b1 < limit * root_1) & (b2 < limit * root_2))
-        first = np.stack([root_1, -0.5 * b1], axis=1)[factored]
-        second = np.stack([root_2, -0.5 * b2], axis=1)[factored]
+        modes = factored & ((c1 > 0.0) & (c2 > 0.0) & (b1 > 0.0) & (b2 > 0.0)
+                            & (b1 < limit * root_1) & (b2 < limit * root_2))
+        first = np.stack([root_1, -0.5 * b1], axis=1)[modes]
+        second = np.stack([root_2, -0.5 * b2], axis=1)[modes]
         swap = (second[:, 0] < first[:, 0])[:, None]
-        return factored, np.concatenate([np.where(swap, second, first),
-                                         np.where(swap, first, second)], axis=1)
+        return factored, modes, np.concatenate([np.where(swap, second, first),
+                                                np.where(swap, first, second)], axis=1)
 
     def one(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
         """:meth:`__call__` for a single Theta (4n - 1 floats), in Python floats where it can:
@@ -506,14 +511,15 @@ class _ModalExtractor:
         s3, s4 = ldexp(a3, -3 * exponent), ldexp(a4, -4 * exponent)
         scale = ldexp(1.0, exponent)
         factors = quartic_factors_one(s1, s2, s3, s4)
-        modes = False
         if factors is not None:
+            # The roots are those of the factors: two modes, or no valid Theta_hat.
             b1, c1, b2, c2 = factors
-            if c1 > 0.0 and c2 > 0.0 and b1 > 0.0 and b2 > 0.0:
-                root_1, root_2 = math.sqrt(c1), math.sqrt(c2)
-                limit = _FACTOR_DAMPING_LIMIT
-                modes = b1 < limit * root_1 and b2 < limit * root_2
-        if modes:
+            if not (c1 > 0.0 and c2 > 0.0 and b1 > 0.0 and b2 > 0.0):
+                return self._invalid
+            root_1, root_2 = math.sqrt(c1), math.sqrt(c2)
+            limit = _FACTOR_DAMPING_LIMIT
+            if not (b1 < limit * root_1 and b2 < limit * root_2):
+                return self._invalid
             if root_2 < root_1:             # by frequency; ties keep the factor order
                 root_1, b1, root_2, b2 = root_2, b2, root_1, b1
             omega_1, real_1 = root_1 * scale, (-0.5 * b1) * scale
