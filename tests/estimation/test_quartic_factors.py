@@ -212,3 +212,23 @@ def test_verdict_agrees_with_the_companion_eigenvalues() -> None:
         checked[valid] += 1
     print(f'\nchecked {checked[True]} valid, {checked[False]} invalid')
     assert checked[True] > 50 and checked[False] > 50
+
+
+@pytest.mark.parametrize('exponent', [-130, -90, 90, 130])
+def test_rescaled_and_unscaled_coefficients_agree(exponent: int) -> None:
+    """Root sizes beyond 2^(+-100) take the polynomial in s / 2^e, those within take it as it
+    is: the same modes either way (s scaled by 2^exponent), in float and array form alike."""
+    scale = 2.0 ** exponent
+    pole = POLE * scale
+    first = np.array([1.0, 2 * 0.02 * 40.0 * scale, (40.0 * scale) ** 2])
+    second = np.array([1.0, 2 * 0.1 * 250.0 * scale, (250.0 * scale) ** 2])
+    numerator = -2.0 * 9.64 * second + 2.0 * 16.1493 * first
+    theta = parameters_from_transfer_function(numerator, np.convolve(first, second), pole)
+    extractor = multi_mode._ModalExtractor(2, pole, None)
+    values, valid = extractor.one(theta.tolist())
+    with np.errstate(all='ignore'):
+        rows, valids = extractor(theta[None])
+    assert valid and valids[0]
+    assert_array_equal(rows[0], values)
+    assert_allclose(np.array(values[:4]) / [scale, scale, 1.0, 1.0], [40.0, 250.0, 0.02, 0.1],
+                    rtol=1e-12)

@@ -137,17 +137,20 @@ Gamma2(0)^-1 = 1e-23 diag(1, 1, 1, 0.1, ...) with Theta_hat(0) = 0 biases the po
 directions. So neither baseline reproduces its Table 4.1 row, while the adaptive law comes
 within 3e-8 of the true omega and zeta, closer than the thesis's own row.
 
-Cost. A step is about 35 us for n = 2 (``bench/bench_estimation_multi_mode.py``), about 20 %
-of it numpy's per-call overhead on 7 x 7 arrays and most of the rest three LAPACK calls
-(lambda_min, the law's solve, the companion roots). The regressor runs as straight-line
-Python generated from its coefficients; the memories are stacked and advanced by one
-expression; the LAPACK routines are called without np.linalg's wrappers; the extraction runs
-in Python floats and is skipped while Theta_hat is held. :meth:`MultiModeEstimator.batch`
-vectorises the filters, the memories and the extraction, and calls the same per-matrix
-LAPACK routines as the step, so that batch equals repeated step bit for bit. What remains
-per sample in batch is those LAPACK calls (lambda_min(P) alone is about 5 us) and the law's
-recursion; several laws on the same samples (:func:`batch_side_by_side`, which
-``chains.SideBySide`` uses) compute the filters, P, Q and lambda_min(P) once.
+Cost. A step is about 30 us for n = 2 (adaptive and LS;
+``bench/bench_estimation_multi_mode.py``): two LAPACK calls, lambda_min(P) (about 4.5 us)
+and the law's solve, the extraction in Python floats (about 6 us alone, a quarter of the
+step in the step's loop: Newton on the quadratic factors 2.3 us, the Householder solve for
+b_bar 1.4 us), and about 14 us of numpy's per-call overhead on the 8 x 7 memories, the
+regressor and the checks. The regressor runs as straight-line Python generated from its
+coefficients; the memories are stacked and advanced by one expression; the LAPACK routines
+are called without np.linalg's wrappers; the extraction is skipped while Theta_hat is held.
+:meth:`MultiModeEstimator.batch` vectorises the filters, the memories and the extraction
+(Newton elementwise), and calls the same per-matrix LAPACK routines as the step, so that
+batch equals repeated step bit for bit. What remains per sample in batch is those LAPACK
+calls (lambda_min(P) alone is about 5 us) and the law's recursion; several laws on the same
+samples (:func:`batch_side_by_side`, which ``chains.SideBySide`` uses) compute the filters,
+P, Q and lambda_min(P) once.
 """
 
 from __future__ import annotations
@@ -184,6 +187,9 @@ _COMPLEX_PAIR_TOLERANCE = math.sqrt(1.0 - MAX_DAMPING_RATIO ** 2)
 
 _FACTOR_DAMPING_LIMIT = 2.0 * MAX_DAMPING_RATIO
 """A quadratic factor s^2 + b s + c is a mode if 0 < b < this times sqrt(c) (zeta < 0.99)."""
+
+_UNSCALED_RANGE = tuple((2.0 ** (-100 * i), 2.0 ** (100 * i)) for i in (1, 2, 3, 4))
+"""n = 2: coefficients a_i in (2^(-100 i), 2^(100 i)) are factored without rescaling s."""
 
 _MAX_EXPONENT = 1000
 """A root size beyond 2^(+-1000) rad/s is no mode (and its squares would not be finite)."""
@@ -376,10 +382,17 @@ class _ModalExtractor:
         valid = np.zeros(count, dtype=bool)
         remaining = np.flatnonzero(finite)          # rows for the companion eigenvalues
         if n == 2 and remaining.size:
-            factored, modes, pairs = self._factored_modes(scaled)
+            # As _two_modes: the coefficients as they are where their range allows.
+            given = a[finite]
+            unscaled = np.ones(given.shape[0], dtype=bool)
+            for column, (low, high) in enumerate(_UNSCALED_RANGE):
+                unscaled &= (low < given[:, column]) & (given[:, column] < high)
+            factored, modes, pairs = self._factored_modes(
+                np.where(unscaled[:, None], given, scaled))
+            used_scale = np.where(unscaled[:, None], 1.0, scale[remaining])[modes]
             rows_done = remaining[modes]
-            omega[rows_done] = pairs[:, 0::2] * scale[rows_done]
-            real[rows_done] = pairs[:, 1::2] * scale[rows_done]
+            omega[rows_done] = pairs[:, 0::2] * used_scale
+            real[rows_done] = pairs[:, 1::2] * used_scale
             valid[rows_done] = True
             remaining, scaled = remaining[~factored], scaled[~factored]
         companion = np.repeat(self.companion[None], scaled.shape[0], axis=0)
@@ -470,6 +483,23 @@ class _ModalExtractor:
             return self._invalid
         return tuple(omega + zeta + gains), True
 
+    @staticmethod
+    def _scaled_two(a1: float, a2: float, a3: float, a4: float
+                    ) -> tuple[float, float, float, float, float] | None:
+        """n = 2: the coefficients of the polynomial in s / 2^e and 2^e (as :meth:`__call__`
+        scales them), or None if 2^e is out of range."""
+        frexp = math.frexp
+        exponent = frexp(a1)[1]
+        for power, coefficient in ((2, a2), (3, a3), (4, a4)):
+            ceiling = -((-frexp(coefficient)[1]) // power)
+            if ceiling > exponent:
+                exponent = ceiling
+        if not -_MAX_EXPONENT < exponent < _MAX_EXPONENT:
+            return None
+        ldexp = math.ldexp
+        return (ldexp(a1, -exponent), ldexp(a2, -2 * exponent), ldexp(a3, -3 * exponent),
+                ldexp(a4, -4 * exponent), ldexp(1.0, exponent))
+
     def _companion_modes(self, s1: float, s2: float, s3: float, s4: float, scale: float
                          ) -> list[tuple[float, float]] | None:
         """n = 2: [(omega, Re p)] of the two upper-half roots from the companion eigenvalues
@@ -498,19 +528,20 @@ class _ModalExtractor:
         inf = math.inf
         if not (0.0 < a1 < inf and 0.0 < a2 < inf and 0.0 < a3 < inf and 0.0 < a4 < inf):
             return self._invalid
-        frexp = math.frexp
-        exponent = frexp(a1)[1]
-        for power, coefficient in ((2, a2), (3, a3), (4, a4)):
-            ceiling = -((-frexp(coefficient)[1]) // power)
-            if ceiling > exponent:
-                exponent = ceiling
-        if not -_MAX_EXPONENT < exponent < _MAX_EXPONENT:
-            return self._invalid
-        ldexp = math.ldexp
-        s1, s2 = ldexp(a1, -exponent), ldexp(a2, -2 * exponent)
-        s3, s4 = ldexp(a3, -3 * exponent), ldexp(a4, -4 * exponent)
-        scale = ldexp(1.0, exponent)
-        factors = quartic_factors_one(s1, s2, s3, s4)
+        # Newton's method is homogeneous in the scale of s, so coefficients with a root size
+        # within 2^(+-100) need no rescaling (which costs about a microsecond here).
+        (low_1, high_1), (low_2, high_2), (low_3, high_3), (low_4, high_4) = _UNSCALED_RANGE
+        if (low_1 < a1 < high_1 and low_2 < a2 < high_2 and low_3 < a3 < high_3
+                and low_4 < a4 < high_4):
+            factors = quartic_factors_one(a1, a2, a3, a4)
+            scale = 1.0
+            scaled = None
+        else:
+            scaled = self._scaled_two(a1, a2, a3, a4)
+            if scaled is None:
+                return self._invalid
+            factors = quartic_factors_one(*scaled[:4])
+            scale = scaled[4]
         if factors is not None:
             # The roots are those of the factors: two modes, or no valid Theta_hat.
             b1, c1, b2, c2 = factors
@@ -525,7 +556,10 @@ class _ModalExtractor:
             omega_1, real_1 = root_1 * scale, (-0.5 * b1) * scale
             omega_2, real_2 = root_2 * scale, (-0.5 * b2) * scale
         else:
-            upper = self._companion_modes(s1, s2, s3, s4, scale)
+            if scaled is None:
+                scaled = self._scaled_two(a1, a2, a3, a4)
+                assert scaled is not None           # the root size is within 2^(+-101)
+            upper = self._companion_modes(*scaled)
             if upper is None:
                 return self._invalid
             (omega_1, real_1), (omega_2, real_2) = upper
@@ -1529,7 +1563,7 @@ class EstimatorSettings:
         N >= 1: the extraction (4.9)-(4.11) runs at the samples k = N, 2N, ... counted from
         the last reset, and in between omega, zeta, b_bar and ``modal_valid`` repeat those
         of the last extraction. 1 (the default) extracts at every sample. The extraction
-        is about a third of the cost of a step; Theta_hat, the excitation level and the
+        is about a quarter of the cost of a step; Theta_hat, the excitation level and the
         freezing are not affected.
     """
 
