@@ -91,12 +91,24 @@ the rescaling is exact. They must form n complex pairs in the open left half pla
 zeta < 0.99 (:data:`MAX_DAMPING_RATIO`); a coefficient <= 0 rules that out (its roots are
 not all in the open left half plane), and such a Theta_hat is rejected before the
 eigenvalues are computed. Then omega_i = |p_i| and zeta_i = -Re p_i / |p_i|, sorted by
-omega. b_bar is the Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i prod_(j != i)
-(s^2 + 2 zeta_j omega_j s + omega_j^2); for n = 2 with C_bar = [-2, 2] that is exactly
-(4.10)-(4.11). If the roots fail the test, the estimator publishes the last valid modal
-values (zeros before the first) and sets ``modal_valid`` to 0. The published vector is
-always finite. ``modal_every_n_samples`` = N > 1 runs the extraction only at every N-th
-sample and holds the modal channels in between (:class:`EstimatorSettings`).
+omega. For n = 2 the scaled quartic is first factored into s^2 + b_i s + c_i by Newton's
+method (:func:`quartic_factors_one`, from the undamped factors of its even part), which
+costs a fraction of the eigenvalues: omega_i = sqrt(c_i), Re p_i = -b_i / 2. It is accepted
+once the product of the factors reproduces every coefficient to 32 rounding errors of its
+terms (a backward error as small as that of a backward stable root finder; Newton converges
+quadratically, and from that start one update gets there on the Table 4.1 data), and its
+roots are the quartic's: two modes if both factors are (0 < b_i < 2 * 0.99 sqrt(c_i)),
+otherwise no valid Theta_hat. Omega and zeta agree with the companion eigenvalues to 5e-14
+relative on 60 s of the noise-free Table 4.1 excitation at 1 kHz; with the plant node's
+measurement noise, to 4e-16 in zeta absolute, which is 7e-12 relative where a transient
+zeta is 5e-5; the verdicts are the same. Where Newton does not converge in 7 updates (close
+or multiple modes) the companion eigenvalues decide, as for n = 1 and 3. b_bar is the
+Moore-Penrose solution of N(s) = sum_i W_i(L) b_bar_i prod_(j != i) (s^2 + 2 zeta_j omega_j
+s + omega_j^2); for n = 2 with C_bar = [-2, 2] that is exactly (4.10)-(4.11). If the roots
+fail the test, the estimator publishes the last valid modal values (zeros before the first)
+and sets ``modal_valid`` to 0. The published vector is always finite.
+``modal_every_n_samples`` = N > 1 runs the extraction only at every N-th sample and holds
+the modal channels in between (:class:`EstimatorSettings`).
 
 Excitation monitor and freezing. ``lambda_min_P`` is lambda_min(P) of (4.12), Lemma 4.1's
 test. P mixes units, so its value depends on the units of u and y. With the Table 4.1 data
@@ -125,17 +137,20 @@ Gamma2(0)^-1 = 1e-23 diag(1, 1, 1, 0.1, ...) with Theta_hat(0) = 0 biases the po
 directions. So neither baseline reproduces its Table 4.1 row, while the adaptive law comes
 within 3e-8 of the true omega and zeta, closer than the thesis's own row.
 
-Cost. A step is about 35 us for n = 2 (``bench/bench_estimation_multi_mode.py``), about 20 %
-of it numpy's per-call overhead on 7 x 7 arrays and most of the rest three LAPACK calls
-(lambda_min, the law's solve, the companion roots). The regressor runs as straight-line
-Python generated from its coefficients; the memories are stacked and advanced by one
-expression; the LAPACK routines are called without np.linalg's wrappers; the extraction runs
-in Python floats and is skipped while Theta_hat is held. :meth:`MultiModeEstimator.batch`
-vectorises the filters, the memories and the extraction, and calls the same per-matrix
-LAPACK routines as the step, so that batch equals repeated step bit for bit. What remains
-per sample in batch is those LAPACK calls (lambda_min(P) alone is about 5 us) and the law's
-recursion; several laws on the same samples (:func:`batch_side_by_side`, which
-``chains.SideBySide`` uses) compute the filters, P, Q and lambda_min(P) once.
+Cost. A step is about 30 us for n = 2 (adaptive and LS;
+``bench/bench_estimation_multi_mode.py``): two LAPACK calls, lambda_min(P) (about 4.5 us)
+and the law's solve, the extraction in Python floats (about 6 us alone, a quarter of the
+step in the step's loop: Newton on the quadratic factors 2.3 us, the Householder solve for
+b_bar 1.4 us), and about 14 us of numpy's per-call overhead on the 8 x 7 memories, the
+regressor and the checks. The regressor runs as straight-line Python generated from its
+coefficients; the memories are stacked and advanced by one expression; the LAPACK routines
+are called without np.linalg's wrappers; the extraction is skipped while Theta_hat is held.
+:meth:`MultiModeEstimator.batch` vectorises the filters, the memories and the extraction
+(Newton elementwise), and calls the same per-matrix LAPACK routines as the step, so that
+batch equals repeated step bit for bit. What remains per sample in batch is those LAPACK
+calls (lambda_min(P) alone is about 5 us) and the law's recursion; several laws on the same
+samples (:func:`batch_side_by_side`, which ``chains.SideBySide`` uses) compute the filters,
+P, Q and lambda_min(P) once.
 """
 
 from __future__ import annotations
@@ -169,6 +184,12 @@ out as pairs with zeta = 1 - O(eps^(1/2n))."""
 
 _COMPLEX_PAIR_TOLERANCE = math.sqrt(1.0 - MAX_DAMPING_RATIO ** 2)
 """A root counts as one of a mode pair if |Im p| > this times |p|, i.e. zeta < 0.99."""
+
+_FACTOR_DAMPING_LIMIT = 2.0 * MAX_DAMPING_RATIO
+"""A quadratic factor s^2 + b s + c is a mode if 0 < b < this times sqrt(c) (zeta < 0.99)."""
+
+_UNSCALED_RANGE = tuple((2.0 ** (-100 * i), 2.0 ** (100 * i)) for i in (1, 2, 3, 4))
+"""n = 2: coefficients a_i in (2^(-100 i), 2^(100 i)) are factored without rescaling s."""
 
 _MAX_EXPONENT = 1000
 """A root size beyond 2^(+-1000) rad/s is no mode (and its squares would not be finite)."""
@@ -354,23 +375,41 @@ class _ModalExtractor:
         exponent = self._exponents(np.where(finite[:, None], a, 0.0))
         finite &= np.abs(exponent) < _MAX_EXPONENT
         exponent = np.where(finite, exponent, 0)
+        scale = np.ldexp(1.0, exponent)[:, None]
         scaled = np.ldexp(a[finite], -exponent[finite, None] * self.powers)  # exact
+        omega = np.full((count, n), np.nan)
+        real = np.full((count, n), np.nan)
+        valid = np.zeros(count, dtype=bool)
+        remaining = np.flatnonzero(finite)          # rows for the companion eigenvalues
+        if n == 2 and remaining.size:
+            # As _two_modes: the coefficients as they are where their range allows.
+            given = a[finite]
+            unscaled = np.ones(given.shape[0], dtype=bool)
+            for column, (low, high) in enumerate(_UNSCALED_RANGE):
+                unscaled &= (low < given[:, column]) & (given[:, column] < high)
+            factored, modes, pairs = self._factored_modes(
+                np.where(unscaled[:, None], given, scaled))
+            used_scale = np.where(unscaled[:, None], 1.0, scale[remaining])[modes]
+            rows_done = remaining[modes]
+            omega[rows_done] = pairs[:, 0::2] * used_scale
+            real[rows_done] = pairs[:, 1::2] * used_scale
+            valid[rows_done] = True
+            remaining, scaled = remaining[~factored], scaled[~factored]
         companion = np.repeat(self.companion[None], scaled.shape[0], axis=0)
         companion[:, 0, :] = -scaled
-        roots = np.full((count, order), np.nan + 0j)
-        roots[finite] = _eigenvalues(companion)         # of the polynomial in s / 2^e
+        roots = _eigenvalues(companion)                 # of the polynomial in s / 2^e
         magnitude = np.abs(roots)
         imag = roots.imag
         tolerance = _COMPLEX_PAIR_TOLERANCE * magnitude
-        valid = (finite & ((imag > tolerance).sum(axis=1) == n)
-                 & ((imag < -tolerance).sum(axis=1) == n)
-                 & (roots.real < 0.0).all(axis=1) & np.isfinite(magnitude).all(axis=1))
+        valid[remaining] = (((imag > tolerance).sum(axis=1) == n)
+                            & ((imag < -tolerance).sum(axis=1) == n)
+                            & (roots.real < 0.0).all(axis=1)
+                            & np.isfinite(magnitude).all(axis=1))
         # Upper-half roots sorted by |p|: the modes in order of frequency (ties: lower index).
         key = np.where(imag > tolerance, magnitude, np.inf)
         pick = np.argsort(key, axis=1, kind='stable')[:, :n]
-        scale = np.ldexp(1.0, exponent)[:, None]
-        omega = np.take_along_axis(magnitude, pick, axis=1) * scale
-        real = np.take_along_axis(roots.real, pick, axis=1) * scale
+        omega[remaining] = np.take_along_axis(magnitude, pick, axis=1) * scale[remaining]
+        real[remaining] = np.take_along_axis(roots.real, pick, axis=1) * scale[remaining]
         zeta = -real / omega
         columns = _design_columns([-2.0 * real[:, j] for j in range(n)],
                                   [omega[:, j] * omega[:, j] for j in range(n)],
@@ -381,6 +420,24 @@ class _ModalExtractor:
         valid &= np.isfinite(gain_array).all(axis=1) & np.isfinite(zeta).all(axis=1)
         values[valid] = np.concatenate([omega, zeta, gain_array], axis=1)[valid]
         return values, valid
+
+    @staticmethod
+    def _factored_modes(scaled: FloatArray
+                        ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], FloatArray]:
+        """n = 2, scaled coefficients (K, 4): where the quadratic factors converge (K,),
+        where they are two modes (K,), and for those (omega_1, Re p_1, omega_2, Re p_2) in
+        s / 2^e, sorted by omega (ties keep the factor order). The same operations as
+        :meth:`_two_modes`."""
+        b1, c1, b2, c2, factored = quartic_factors(*scaled.T)
+        root_1, root_2 = np.sqrt(c1), np.sqrt(c2)
+        limit = _FACTOR_DAMPING_LIMIT
+        modes = factored & ((c1 > 0.0) & (c2 > 0.0) & (b1 > 0.0) & (b2 > 0.0)
+                            & (b1 < limit * root_1) & (b2 < limit * root_2))
+        first = np.stack([root_1, -0.5 * b1], axis=1)[modes]
+        second = np.stack([root_2, -0.5 * b2], axis=1)[modes]
+        swap = (second[:, 0] < first[:, 0])[:, None]
+        return factored, modes, np.concatenate([np.where(swap, second, first),
+                                                np.where(swap, first, second)], axis=1)
 
     def one(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
         """:meth:`__call__` for a single Theta (4n - 1 floats), in Python floats where it can:
@@ -426,13 +483,11 @@ class _ModalExtractor:
             return self._invalid
         return tuple(omega + zeta + gains), True
 
-    def _two_modes(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
-        """:meth:`one` for n = 2, written out: the same operations."""
-        k1, k2, k3, k4 = self.k_list
-        a1, a2, a3, a4 = k1 - values[3], k2 - values[4], k3 - values[5], k4 - values[6]
-        inf = math.inf
-        if not (0.0 < a1 < inf and 0.0 < a2 < inf and 0.0 < a3 < inf and 0.0 < a4 < inf):
-            return self._invalid
+    @staticmethod
+    def _scaled_two(a1: float, a2: float, a3: float, a4: float
+                    ) -> tuple[float, float, float, float, float] | None:
+        """n = 2: the coefficients of the polynomial in s / 2^e and 2^e (as :meth:`__call__`
+        scales them), or None if 2^e is out of range."""
         frexp = math.frexp
         exponent = frexp(a1)[1]
         for power, coefficient in ((2, a2), (3, a3), (4, a4)):
@@ -440,28 +495,76 @@ class _ModalExtractor:
             if ceiling > exponent:
                 exponent = ceiling
         if not -_MAX_EXPONENT < exponent < _MAX_EXPONENT:
-            return self._invalid
+            return None
         ldexp = math.ldexp
+        return (ldexp(a1, -exponent), ldexp(a2, -2 * exponent), ldexp(a3, -3 * exponent),
+                ldexp(a4, -4 * exponent), ldexp(1.0, exponent))
+
+    def _companion_modes(self, s1: float, s2: float, s3: float, s4: float, scale: float
+                         ) -> list[tuple[float, float]] | None:
+        """n = 2: [(omega, Re p)] of the two upper-half roots from the companion eigenvalues
+        of the scaled polynomial, or None if they are not two modes."""
         companion = self._companion
-        companion[0] = (-ldexp(a1, -exponent), -ldexp(a2, -2 * exponent),
-                        -ldexp(a3, -3 * exponent), -ldexp(a4, -4 * exponent))
+        companion[0] = (-s1, -s2, -s3, -s4)
         roots = _eigenvalues(companion)
-        scale = ldexp(1.0, exponent)
         upper = []
         lower = 0
         for root, size in zip(roots.tolist(), np.abs(roots).tolist()):
             if not (root.real < 0.0 and size < math.inf):
-                return self._invalid
+                return None
             bound = _COMPLEX_PAIR_TOLERANCE * size
             if root.imag > bound:
                 upper.append((size * scale, root.real * scale))
             elif root.imag < -bound:
                 lower += 1
         if len(upper) != 2 or lower != 2:
+            return None
+        return upper
+
+    def _two_modes(self, values: list[float]) -> tuple[tuple[float, ...], bool]:
+        """:meth:`one` for n = 2, written out: the same operations."""
+        k1, k2, k3, k4 = self.k_list
+        a1, a2, a3, a4 = k1 - values[3], k2 - values[4], k3 - values[5], k4 - values[6]
+        inf = math.inf
+        if not (0.0 < a1 < inf and 0.0 < a2 < inf and 0.0 < a3 < inf and 0.0 < a4 < inf):
             return self._invalid
-        (omega_1, real_1), (omega_2, real_2) = upper
-        if omega_2 < omega_1:
-            omega_1, real_1, omega_2, real_2 = omega_2, real_2, omega_1, real_1
+        # Newton's method is homogeneous in the scale of s, so coefficients with a root size
+        # within 2^(+-100) need no rescaling (which costs about a microsecond here).
+        (low_1, high_1), (low_2, high_2), (low_3, high_3), (low_4, high_4) = _UNSCALED_RANGE
+        if (low_1 < a1 < high_1 and low_2 < a2 < high_2 and low_3 < a3 < high_3
+                and low_4 < a4 < high_4):
+            factors = quartic_factors_one(a1, a2, a3, a4)
+            scale = 1.0
+            scaled = None
+        else:
+            scaled = self._scaled_two(a1, a2, a3, a4)
+            if scaled is None:
+                return self._invalid
+            factors = quartic_factors_one(*scaled[:4])
+            scale = scaled[4]
+        if factors is not None:
+            # The roots are those of the factors: two modes, or no valid Theta_hat.
+            b1, c1, b2, c2 = factors
+            if not (c1 > 0.0 and c2 > 0.0 and b1 > 0.0 and b2 > 0.0):
+                return self._invalid
+            root_1, root_2 = math.sqrt(c1), math.sqrt(c2)
+            limit = _FACTOR_DAMPING_LIMIT
+            if not (b1 < limit * root_1 and b2 < limit * root_2):
+                return self._invalid
+            if root_2 < root_1:             # by frequency; ties keep the factor order
+                root_1, b1, root_2, b2 = root_2, b2, root_1, b1
+            omega_1, real_1 = root_1 * scale, (-0.5 * b1) * scale
+            omega_2, real_2 = root_2 * scale, (-0.5 * b2) * scale
+        else:
+            if scaled is None:
+                scaled = self._scaled_two(a1, a2, a3, a4)
+                assert scaled is not None           # the root size is within 2^(+-101)
+            upper = self._companion_modes(*scaled)
+            if upper is None:
+                return self._invalid
+            (omega_1, real_1), (omega_2, real_2) = upper
+            if omega_2 < omega_1:
+                omega_1, real_1, omega_2, real_2 = omega_2, real_2, omega_1, real_1
         shape_1, shape_2 = self.shape_list
         try:
             zeta_1, zeta_2 = -real_1 / omega_1, -real_2 / omega_2
@@ -588,6 +691,197 @@ def _householder_two(first: list, second: list, right: list, sqrt: Callable,
     second_gain = (b1 - projection * w0) / beta
     first_gain = (b0 - c0 * second_gain) / alpha
     return [first_gain / norm_1, second_gain / norm_2]
+
+
+# Quadratic factors of the n = 2 denominator. The companion eigenvalues cost about 4 us a
+# polynomial (LAPACK's dgeev, in step and batch alike); Newton's method on the factors
+# s^4 + a1 s^3 + a2 s^2 + a3 s + a4 = (s^2 + b1 s + c1)(s^2 + b2 s + c2) costs a fraction of
+# that in floats and vectorises exactly. It starts from the factors of the even part
+# (s^4 + a2 s^2 + a4, the undamped modes) and stops at factors whose product has every
+# coefficient within _FACTOR_BACKWARD_ERROR of the given one, relative to the terms that
+# make it up: the factors are then those of a polynomial that differs from the given one by
+# a few rounding errors of its coefficients, the accuracy of a backward stable root finder.
+# Where it does not get there (close or multiple modes, real roots) the caller falls back to
+# the companion eigenvalues.
+
+_FACTOR_BACKWARD_ERROR = 32.0 * np.finfo(float).eps
+"""Accepted residual of each coefficient equation, relative to the sum of its terms."""
+
+_FACTOR_ITERATIONS = 8
+"""Newton updates (7) and residual tests after them (7) before the fallback: the start is
+updated at once, as it is never within rounding of the factors of a damped mode."""
+
+
+def _factor_residuals(a1: Any, a2: Any, a3: Any, a4: Any, b1: Any, c1: Any, b2: Any,
+                      c2: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """Residuals (f1, f2, f3, f4) of the coefficient equations of the factors, and whether
+    all are within :data:`_FACTOR_BACKWARD_ERROR` (floats, or arrays elementwise)."""
+    f1 = b1 + b2 - a1
+    product = b1 * b2
+    f2 = c1 + c2 + product - a2
+    first, second = b1 * c2, b2 * c1
+    f3 = first + second - a3
+    constant = c1 * c2
+    f4 = constant - a4
+    bound = _FACTOR_BACKWARD_ERROR
+    small = ((abs(f1) <= bound * (abs(b1) + abs(b2) + abs(a1)))
+             & (abs(f2) <= bound * (abs(c1) + abs(c2) + abs(product) + abs(a2)))
+             & (abs(f3) <= bound * (abs(first) + abs(second) + abs(a3)))
+             & (abs(f4) <= bound * (abs(constant) + abs(a4))))
+    return f1, f2, f3, f4, small
+
+
+def _factor_update(b1: Any, c1: Any, b2: Any, c2: Any, f1: Any, f2: Any, f3: Any, f4: Any
+                   ) -> tuple[Any, Any, Any, Any]:
+    """One Newton update of the factors from their residuals (floats, or arrays elementwise,
+    the same operations). The Jacobian of the four equations, reduced by the first
+    (b1 + b2 = a1), is the 3 x 3 system solved here by Cramer's rule; its determinant
+    (:func:`_factor_determinant`) is the resultant of the two factors, zero only for a
+    common root. Floats: ZeroDivisionError for a zero determinant."""
+    r2 = b1 * f1 - f2
+    r3 = c1 * f1 - f3
+    r4 = -f4
+    d = b2 - b1
+    g = c2 - c1
+    e = b2 * c1 - b1 * c2
+    det = d * e + g * g
+    step_b1 = (r2 * e + r3 * g - r4 * d) / det
+    step_c1 = (d * (r3 * c1 - b1 * r4) + g * (r4 - r2 * c1)) / det
+    step_c2 = (d * (b2 * r4 - r3 * c2) + g * (r2 * c2 - r4)) / det
+    return b1 + step_b1, c1 + step_c1, b2 + (-f1 - step_b1), c2 + step_c2
+
+
+def _factor_determinant(b1: Any, c1: Any, b2: Any, c2: Any) -> Any:
+    """The determinant of :func:`_factor_update`, with its operations."""
+    d = b2 - b1
+    g = c2 - c1
+    return d * (b2 * c1 - b1 * c2) + g * g
+
+
+def _factor_start(a1: Any, a2: Any, a3: Any, a4: Any, root: Any) -> tuple[Any, Any, Any, Any]:
+    """Factors (b1, c1, b2, c2) for given c1 + c2 and c1 c2 = a4, root = sqrt((c1 + c2)^2 -
+    4 a4) > 0 (c1 < c2, the larger found without cancellation), b1 and b2 from the odd
+    coefficients (a1 = b1 + b2, a3 = b1 c2 + b2 c1) for those c. Called with c1 + c2 = a2
+    (the undamped modes of the even part s^4 + a2 s^2 + a4), then once with c1 + c2 =
+    a2 - b1 b2, which leaves an error of about 1e-8 for lightly damped modes; floats:
+    ZeroDivisionError for c1 = c2."""
+    c2 = 0.5 * (a2 + root)
+    c1 = a4 / c2
+    b1 = (a3 - a1 * c1) / (c2 - c1)
+    return b1, c1, a1 - b1, c2
+
+
+def quartic_factors_one(a1: float, a2: float, a3: float, a4: float
+                        ) -> tuple[float, float, float, float] | None:
+    """(b1, c1, b2, c2) with s^4 + a1 s^3 + a2 s^2 + a3 s + a4 = (s^2 + b1 s + c1)
+    (s^2 + b2 s + c2) to a backward error of :data:`_FACTOR_BACKWARD_ERROR`, by Newton's
+    method in floats; None where it does not get there.
+
+    Meant for positive coefficients of size about one (the caller scales s by a power of
+    two). :func:`_factor_start`, :func:`_factor_residuals` and :func:`_factor_update`
+    written out, which :func:`quartic_factors` calls for arrays: the same operations, so
+    the same bits.
+    """
+    discriminant = a2 * a2 - 4.0 * a4
+    if not discriminant > 0.0:
+        return None
+    sqrt = math.sqrt
+    try:
+        c2 = 0.5 * (a2 + sqrt(discriminant))
+        c1 = a4 / c2
+        b1 = (a3 - a1 * c1) / (c2 - c1)
+        b2 = a1 - b1
+        total = a2 - b1 * b2
+        discriminant = total * total - 4.0 * a4
+        if not discriminant > 0.0:
+            return None
+        c2 = 0.5 * (total + sqrt(discriminant))
+        c1 = a4 / c2
+        b1 = (a3 - a1 * c1) / (c2 - c1)
+        b2 = a1 - b1
+        bound = _FACTOR_BACKWARD_ERROR
+        last = _FACTOR_ITERATIONS - 1
+        for iteration in range(_FACTOR_ITERATIONS):
+            f1 = b1 + b2 - a1
+            product = b1 * b2
+            f2 = c1 + c2 + product - a2
+            first, second = b1 * c2, b2 * c1
+            f3 = first + second - a3
+            constant = c1 * c2
+            f4 = constant - a4
+            if iteration and (abs(f1) <= bound * (abs(b1) + abs(b2) + abs(a1))
+                    and abs(f2) <= bound * (abs(c1) + abs(c2) + abs(product) + abs(a2))
+                    and abs(f3) <= bound * (abs(first) + abs(second) + abs(a3))
+                    and abs(f4) <= bound * (abs(constant) + abs(a4))):
+                return b1, c1, b2, c2
+            if iteration == last:
+                break
+            r2 = b1 * f1 - f2
+            r3 = c1 * f1 - f3
+            r4 = -f4
+            d = b2 - b1
+            g = c2 - c1
+            e = b2 * c1 - b1 * c2
+            det = d * e + g * g
+            step_b1 = (r2 * e + r3 * g - r4 * d) / det
+            step_c1 = (d * (r3 * c1 - b1 * r4) + g * (r4 - r2 * c1)) / det
+            step_c2 = (d * (b2 * r4 - r3 * c2) + g * (r2 * c2 - r4)) / det
+            b1, c1, b2, c2 = b1 + step_b1, c1 + step_c1, b2 + (-f1 - step_b1), c2 + step_c2
+    except ZeroDivisionError:
+        pass
+    return None
+
+
+def quartic_factors(a1: FloatArray, a2: FloatArray, a3: FloatArray, a4: FloatArray
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
+                               NDArray[np.bool_]]:
+    """:func:`quartic_factors_one` for arrays (K,): (b1, c1, b2, c2, converged), the same
+    operations row by row (a row stops where the float version returns). The caller sets
+    np.errstate."""
+    count = a1.shape[0]
+    out = [np.full(count, np.nan) for _ in range(4)]
+    converged = np.zeros(count, dtype=bool)
+    rows = np.arange(count)
+    coefficients = (a1, a2, a3, a4)
+    total = a2
+    factors: list[FloatArray] = []
+    for _ in range(2):                  # the start of the float version, twice
+        discriminant = total * total - 4.0 * coefficients[3]
+        keep = discriminant > 0.0
+        rows, total, discriminant = rows[keep], total[keep], discriminant[keep]
+        coefficients = tuple(values[keep] for values in coefficients)
+        factors = list(_factor_start(coefficients[0], total, coefficients[2], coefficients[3],
+                                     np.sqrt(discriminant)))
+        # Where the float version divides by zero.
+        _, c1, _, c2 = factors
+        keep = (c2 != 0.0) & (c2 - c1 != 0.0)
+        rows = rows[keep]
+        coefficients = tuple(values[keep] for values in coefficients)
+        factors = [values[keep] for values in factors]
+        total = coefficients[1] - factors[0] * factors[2]
+    # The float version stops at a small residual and at a zero determinant
+    # (ZeroDivisionError).
+    for iteration in range(_FACTOR_ITERATIONS):
+        if not rows.size:
+            break
+        *residuals, small = _factor_residuals(*coefficients, *factors)
+        if not iteration:
+            small[:] = False            # the start is always updated once
+        if small.any():
+            finished = rows[small]
+            for target, values in zip(out, factors):
+                target[finished] = values[small]
+            converged[finished] = True
+        keep = ~small
+        if iteration < _FACTOR_ITERATIONS - 1:
+            keep &= _factor_determinant(*factors) != 0.0
+        rows = rows[keep]
+        coefficients = tuple(values[keep] for values in coefficients)
+        factors = [values[keep] for values in factors]
+        residuals = [values[keep] for values in residuals]
+        if iteration < _FACTOR_ITERATIONS - 1:
+            factors = list(_factor_update(*factors, *residuals))
+    return out[0], out[1], out[2], out[3], converged
 
 
 def extract_modal_parameters(theta: ArrayLike, n_modes: int, filter_pole_rad_s: float = 100.0,
@@ -1269,7 +1563,7 @@ class EstimatorSettings:
         N >= 1: the extraction (4.9)-(4.11) runs at the samples k = N, 2N, ... counted from
         the last reset, and in between omega, zeta, b_bar and ``modal_valid`` repeat those
         of the last extraction. 1 (the default) extracts at every sample. The extraction
-        is about a third of the cost of a step; Theta_hat, the excitation level and the
+        is about a quarter of the cost of a step; Theta_hat, the excitation level and the
         freezing are not affected.
     """
 
