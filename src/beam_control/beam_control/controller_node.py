@@ -318,20 +318,18 @@ class ControllerNode(Node):
             stamp_ns, values = contracts.MEASUREMENT.decode(msg)
         except contracts.NonFiniteSampleError:
             self.counters['non_finite_samples'] += 1
-            self.get_logger().warning('non-finite sample: 0 V', throttle_duration_sec=1.0)
+            self._log.warning('non-finite', 'non-finite sample: 0 V')
             self._answer_invalid(msg)
             return
         except contracts.ContractViolation as error:
             self.counters['non_finite_samples'] += 1
-            self.get_logger().warning(f'sample rejected: {error}; 0 V',
-                                      throttle_duration_sec=1.0)
+            self._log.warning('contract', f'sample rejected: {error}; 0 V')
             self._answer_invalid(msg)
             return
         last = self._last_stamp_ns
         if last is not None and stamp_ns <= last:
             self.counters['out_of_order_samples'] += 1
-            self.get_logger().warning(f'sample at {stamp_ns} ns does not advance; dropped',
-                                      throttle_duration_sec=1.0)
+            self._log.warning('order', f'sample at {stamp_ns} ns does not advance; dropped')
             return
         if last is not None:
             step_ns = stamp_ns - last

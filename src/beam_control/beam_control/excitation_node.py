@@ -21,6 +21,7 @@ import sys
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
 from rclpy.node import Node
@@ -88,6 +89,7 @@ class ExcitationNode(Node):
         self.published = 0
         self.rejected = 0
         self.clipped = 0
+        self._log = LogThrottle(self.get_logger(), 5.0)
         self._pub = self.create_publisher(
             contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
         self._write = contracts.COMMAND.writer()
@@ -121,9 +123,8 @@ class ExcitationNode(Node):
         value = self.guard.step(base_v + self.signal.step(stamp_ns * 1e-9))
         if self.guard.saturated:
             self.clipped += 1
-            self.get_logger().warning(
-                f'command clipped to the actuator limits ({self.clipped} so far)',
-                throttle_duration_sec=5.0)
+            self._log.warning('clipped', f'command clipped to the actuator limits '
+                              f'({self.clipped} so far)')
         self._pub.publish(self._write(stamp_ns, [value]))
         self.published += 1
 

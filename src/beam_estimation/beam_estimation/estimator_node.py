@@ -26,6 +26,7 @@ import math
 from typing import Any
 
 from beam_msgs_py import contracts
+from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.params import (
     float_descriptor,
     int_descriptor,
@@ -130,6 +131,9 @@ class EstimatorNode(Node, ABC):
             contracts.ESTIMATION_DIAGNOSTICS.qos)
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
+        # Warnings per sample, at most one a second per kind, the others costing nothing
+        # (rclpy's own throttle still inspects the stack, ~1 ms a call).
+        self._log = LogThrottle(self.get_logger(), 1.0)
 
     def subscribe_inputs(self) -> None:
         """Subscribe to the measurement topic, and to the command topic with
@@ -237,13 +241,12 @@ class EstimatorNode(Node, ABC):
                         f'{contracts.MEASUREMENT.name}: {values.size} values for 3 channels')
             except contracts.NonFiniteSampleError:
                 self.gate.counts['non_finite'] += 1
-                self.get_logger().warning('non-finite sample rejected',
-                                          throttle_duration_sec=1.0)
+                self._log.warning('non-finite', 'non-finite sample rejected')
                 self._diagnose_soon()
                 return
             except contracts.ContractViolation as error:
                 self.gate.counts['non_finite'] += 1
-                self.get_logger().warning(f'sample rejected: {error}', throttle_duration_sec=1.0)
+                self._log.warning('contract', f'sample rejected: {error}')
                 return
             y, u = float(values[0]), float(values[2])
         else:
@@ -255,9 +258,8 @@ class EstimatorNode(Node, ABC):
             self._process(stamp_ns, y, u)            # one period after the last sample
             return
         if not admission.accepted:
-            self.get_logger().warning(
-                f'sample at {stamp_ns} ns rejected ({admission.verdict})',
-                throttle_duration_sec=1.0)
+            self._log.warning('rejected', f'sample at {stamp_ns} ns rejected '
+                              f'({admission.verdict})')
             self._diagnose_soon()
             return
         if self.algorithm is None:
