@@ -52,7 +52,9 @@ def main() -> int:
             share = 100.0 * v['deadline_misses'] / max(v['samples'] - 1, 1)
             print(f'{scheduler:>9} {rate:>9.0f} {v["steps_per_second"]:>15.1f} '
                   f'{v["samples"]:>8.0f} {v["deadline_misses"]:>7.0f} {share:>7.2f}')
-    print('Issue 4 target: < 0.1 % misses at 800 Hz.')
+    print('Plant and null controller at normal priority (no SCHED_FIFO). The closed loop '
+          'with the estimators under SCHED_FIFO, measured against the issue 4 target '
+          '(< 0.1 % misses at 800 Hz), is bench/bench_closed_loop_realtime.py.')
     return 0
 
 
