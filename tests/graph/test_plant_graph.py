@@ -55,8 +55,9 @@ def test_plant_and_controller_processes_exit_cleanly_on_sigint(ros_context: obje
     plant = start('beam_plant.plant_node', '-p', 'model:=fd', '-p', 'nodes:=10', '-p',
                   'mode:=lockstep', '-r', '__node:=beam_plant_under_test')
     try:
-        ok = spin_until(executor, lambda: len(watcher.samples) >= 400, timeout_s=60.0)
-        assert ok, f'only {len(watcher.samples)} samples seen'
+        ok = spin_until(executor, lambda: len(watcher.samples) >= 400
+                        and len(watcher.commands) >= 300, timeout_s=60.0)
+        assert ok, f'only {len(watcher.samples)} samples, {len(watcher.commands)} commands seen'
         for proc in (plant, controller):
             assert proc.poll() is None, proc.stdout.read().decode()  # type: ignore[union-attr]
         # The -r remap renamed the plant node.
@@ -77,10 +78,15 @@ def test_plant_and_controller_processes_exit_cleanly_on_sigint(ros_context: obje
         watcher.destroy_node()
     samples = np.array(watcher.samples)
     steps = np.diff(samples)
-    # Samples follow t_k = k / 800 s without a gap, and commands answer them.
+    # Samples follow t_k = k / 800 s without a gap, and commands answer them: every sample
+    # from the first command the watcher saw on (its command subscription may be matched
+    # a little after its measurement one, and a lockstep plant does not wait for it).
     assert np.all(steps == contracts.sample_stamp_ns(1, 800.0))
-    answered = np.isin(samples[:-2], np.array(watcher.commands))
-    assert answered.mean() > 0.99
+    commands = np.array(watcher.commands)
+    assert commands.size >= 300, f'{commands.size} commands seen'
+    watched = samples[(samples >= commands.min()) & (samples < samples[-2])]
+    answered = np.isin(watched, commands)
+    assert answered.mean() > 0.99, f'{answered.sum()} of {watched.size} samples answered'
 
 
 def test_runner_records_and_summarises_the_demo(tmp_path: Path) -> None:
