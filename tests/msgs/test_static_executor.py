@@ -145,3 +145,26 @@ def test_internals_present_and_fallback(ros_context: object, monkeypatch) -> Non
         fallback = static_executor.make_executor('static', ros_context)  # type: ignore
     assert type(fallback) is SingleThreadedExecutor
     fallback.shutdown()
+
+
+def test_a_failed_take_during_shutdown_is_a_shutdown() -> None:
+    """rclpy's SIGINT handler shuts the context down from its own thread; a take that fails
+    meanwhile must end the spin as a shutdown (ExternalShutdownException), not as an error."""
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    executor = StaticExecutor(context=context)
+    try:
+        started = time.monotonic()
+        executor._raise_if_shutting_down(grace_s=0.05)      # still running: returns
+        assert time.monotonic() - started >= 0.04
+        threading.Timer(0.02, lambda: rclpy.shutdown(context=context)).start()
+        with pytest.raises(ExternalShutdownException):
+            executor._raise_if_shutting_down(grace_s=5.0)
+    finally:
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)

@@ -240,6 +240,20 @@ class StaticExecutor(Executor):
             self._tasks = [entry for entry in self._tasks
                            if not entry[0].done() and not entry[0].cancelled()]
 
+    def _raise_if_shutting_down(self, grace_s: float = 0.2) -> None:
+        """ExternalShutdownException if the context is shut down or is being shut down.
+
+        rclpy's SIGINT handler shuts the contexts down from its own thread: a take that runs
+        meanwhile fails with a RuntimeError while ``context.ok()`` may still say True for a
+        moment, so the context gets ``grace_s`` to say it is going."""
+        deadline = time.monotonic() + grace_s
+        while True:
+            if not self._context.ok() or self._is_shutdown:
+                raise ExternalShutdownException()
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.005)
+
     def _call(self, callback: Any, *args: Any) -> Any:
         result = callback(*args)
         if inspect.iscoroutine(result):
@@ -269,8 +283,12 @@ class StaticExecutor(Executor):
             message_only = (subscription._callback_type
                             is Subscription.CallbackType.MessageOnly)
             for _ in range(self._burst_limit):
-                taken = subscription.handle.take_message(subscription.msg_type,
-                                                         subscription.raw)
+                try:
+                    taken = subscription.handle.take_message(subscription.msg_type,
+                                                             subscription.raw)
+                except (RuntimeError, InvalidHandle):
+                    self._raise_if_shutting_down()
+                    raise
                 if taken is None:
                     break
                 if message_only:
