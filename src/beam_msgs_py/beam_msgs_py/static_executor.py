@@ -192,12 +192,18 @@ class StaticExecutor(Executor):
             self._next_wake = max(self._next_wake, now) + self._wake_period_s
             if timeout_sec is not None and timeout_sec >= 0:
                 timeout_sec = max(0.0, timeout_sec - max(pause, 0.0))
-        wait_set.wait(timeout_sec_to_nsec(timeout_sec))
-        if self._is_shutdown:
-            return
-        if not self._context.ok():
-            raise ExternalShutdownException()
-        self._dispatch(plan, wait_set)
+        try:
+            wait_set.wait(timeout_sec_to_nsec(timeout_sec))
+            if self._is_shutdown:
+                return
+            if not self._context.ok():
+                raise ExternalShutdownException()
+            self._dispatch(plan, wait_set)
+        except (RuntimeError, InvalidHandle):
+            # A middleware call (a take, a timer call) that failed because the context is
+            # going away is a shutdown; anything else is the error it says.
+            self._raise_if_shutting_down()
+            raise
 
     def spin_once_until_future_complete(self, future: Any,
                                         timeout_sec: float | None = None) -> None:
@@ -283,12 +289,8 @@ class StaticExecutor(Executor):
             message_only = (subscription._callback_type
                             is Subscription.CallbackType.MessageOnly)
             for _ in range(self._burst_limit):
-                try:
-                    taken = subscription.handle.take_message(subscription.msg_type,
-                                                             subscription.raw)
-                except (RuntimeError, InvalidHandle):
-                    self._raise_if_shutting_down()
-                    raise
+                taken = subscription.handle.take_message(subscription.msg_type,
+                                                         subscription.raw)
                 if taken is None:
                     break
                 if message_only:
