@@ -38,14 +38,13 @@ from dataclasses import dataclass, field
 import os
 from pathlib import Path
 import re
-import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 
-from beam_bringup.run import fifo_permitted
+from beam_bringup.run import fifo_permitted, stop_process
 import numpy as np
 
 CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
@@ -280,17 +279,6 @@ def wait_until_idle(sampler: CpuSampler, names: list[str], limit_s: float = 60.0
     return {name: idle.get(name, start + limit_s) for name in names}
 
 
-def stop(process: subprocess.Popen, timeout_s: float = 10.0) -> int:
-    """SIGINT, then SIGKILL after ``timeout_s``; returns the exit code."""
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-    try:
-        return process.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        return process.wait()
-
-
 def run_case(rate_hz: float, duration_s: float, plant: str, estimators: bool,
              variant: Variant, workdir: Path, extra_controller: list[str]) -> dict[str, object]:
     """One closed-loop run; returns its figures."""
@@ -342,7 +330,7 @@ def run_case(rate_hz: float, duration_s: float, plant: str, estimators: bool,
         drained = wait_until_idle(sampler, estimator_names)
         sampler.stop()
     finally:
-        codes = {name: stop(p) for name, p in processes.items()}
+        codes = {name: stop_process(p) for name, p in processes.items()}
         if sampler is not None:
             sampler.stop()
     text = tails['plant'].text

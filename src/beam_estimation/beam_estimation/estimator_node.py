@@ -98,10 +98,8 @@ class EstimatorNode(Node, ABC):
         self._parameter_specs = dict(COMMON_PARAMETERS, **extra_parameters)
         for name, (default, descriptor) in self._parameter_specs.items():
             self.declare_parameter(name, default, descriptor)
-        executor = check_executor_name(str(self.get_parameter('executor').value))
-        if float(self.get_parameter('wake_period_s').value) > 0.0 and executor != 'static':
-            raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not "
-                             f'{executor!r}')
+        check_executor_name(str(self.get_parameter('executor').value),
+                            float(self.get_parameter('wake_period_s').value))
         self.input_reliability = str(self.get_parameter('input_reliability').value)
         if self.input_reliability not in INPUT_RELIABILITY:
             raise ValueError(f"parameter 'input_reliability': choose one of "

@@ -778,9 +778,9 @@ def quartic_factors_one(a1: float, a2: float, a3: float, a4: float
     method in floats; None where it does not get there.
 
     Meant for positive coefficients of size about one (the caller scales s by a power of
-    two). :func:`_factor_start`, :func:`_factor_residuals` and :func:`_factor_update`
-    written out, which :func:`quartic_factors` calls for arrays: the same operations, so
-    the same bits.
+    two). :func:`_factor_start` and :func:`_factor_residuals` written out (the residual
+    test short-circuits here) and :func:`_factor_update` called, the functions
+    :func:`quartic_factors` calls for arrays: the same operations, so the same bits.
     """
     discriminant = a2 * a2 - 4.0 * a4
     if not discriminant > 0.0:
@@ -816,17 +816,7 @@ def quartic_factors_one(a1: float, a2: float, a3: float, a4: float
                 return b1, c1, b2, c2
             if iteration == last:
                 break
-            r2 = b1 * f1 - f2
-            r3 = c1 * f1 - f3
-            r4 = -f4
-            d = b2 - b1
-            g = c2 - c1
-            e = b2 * c1 - b1 * c2
-            det = d * e + g * g
-            step_b1 = (r2 * e + r3 * g - r4 * d) / det
-            step_c1 = (d * (r3 * c1 - b1 * r4) + g * (r4 - r2 * c1)) / det
-            step_c2 = (d * (b2 * r4 - r3 * c2) + g * (r2 * c2 - r4)) / det
-            b1, c1, b2, c2 = b1 + step_b1, c1 + step_c1, b2 + (-f1 - step_b1), c2 + step_c2
+            b1, c1, b2, c2 = _factor_update(b1, c1, b2, c2, f1, f2, f3, f4)
     except ZeroDivisionError:
         pass
     return None

@@ -367,11 +367,14 @@ def executor_parameter() -> tuple[str, Any]:
         read_only=True))
 
 
-def check_executor_name(name: str) -> str:
-    """``name`` if it is one of :data:`EXECUTOR_NAMES`, else ValueError naming the parameter."""
+def check_executor_name(name: str, wake_period_s: float = 0.0) -> str:
+    """``name`` if it is one of :data:`EXECUTOR_NAMES` (and, with a ``wake_period_s``, the
+    StaticExecutor), else ValueError naming the parameter."""
     if name not in EXECUTOR_NAMES:
         raise ValueError(f"parameter 'executor': choose one of {list(EXECUTOR_NAMES)}, "
                          f'got {name!r}')
+    if wake_period_s and name != 'static':
+        raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not {name!r}")
     return name
 
 
@@ -379,9 +382,7 @@ def make_executor(name: str, context: Context | None = None, wake_period_s: floa
                   ) -> Executor:
     """The executor called ``name`` (see :data:`EXECUTOR_NAMES`); ``wake_period_s`` is the
     StaticExecutor's (ValueError for another executor unless 0)."""
-    check_executor_name(name)
-    if wake_period_s and name != 'static':
-        raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not {name!r}")
+    check_executor_name(name, wake_period_s)
     if name == 'static':
         executor = StaticExecutor(context=context, wake_period_s=wake_period_s)
         missing = executor.missing_internals()
