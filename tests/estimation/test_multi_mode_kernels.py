@@ -228,3 +228,22 @@ def test_side_by_side_batch_shares_only_what_is_equal(monkeypatch: pytest.Monkey
         assert_array_equal(np.concatenate([piece[index] for piece in pieces]), expected)
     assert all(estimator._shared is None for estimator in together)
     assert [e.rejected_updates for e in together] == [e.rejected_updates for e in alone]
+
+
+def test_step_list_is_step_as_a_list() -> None:
+    """What the node publishes (step_list, a list of floats, and SideBySide's concatenation
+    of the lists) equals step's arrays, including refused samples and the first one."""
+    from beam_estimation.chains import SideBySide
+
+    y, u = square_wave_run(0.3)
+    y[100], u[150] = np.nan, np.inf
+    for methods in (('adaptive',), METHODS):
+        as_arrays = SideBySide({m: MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method=m)
+                                for m in methods})
+        as_lists = SideBySide({m: MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method=m)
+                               for m in methods})
+        for a, b in zip(y, u):
+            row = as_lists.step_list(a, b)
+            assert isinstance(row, list) and all(type(value) is float for value in row)
+            assert_array_equal(np.array(row), as_arrays.step(a, b))
+        assert as_lists.rejected_updates == as_arrays.rejected_updates > 0

@@ -13,6 +13,7 @@ from beam_estimation.multi_mode_node import PARAMETERS as MM_PARAMETERS
 from beam_estimation.one_mode_node import make_chain, OneModeEstimatorNode
 from beam_estimation.one_mode_node import PARAMETERS as ONE_MODE_PARAMETERS
 from beam_estimation.serialized_writer import (
+    bytes_publisher,
     joint_state_writer,
     MessageJointStateWriter,
     SerializedJointStateWriter,
@@ -335,10 +336,52 @@ def test_serialized_writer_gives_the_message_of_an_object(layout: tuple) -> None
         got = deserialize_message(writer.take(stamp_ns, outputs, columns), JointState)
         assert got == reference(stamp_ns, outputs[columns[0]], velocity=outputs[columns[1]],
                                 effort=outputs[columns[2]])
+        take = writer.taker([index.tolist() for index in columns], 10)
+        row = outputs.tolist()
+        assert take(stamp_ns, row) == writer.take(stamp_ns, outputs, columns)
+        assert row == outputs.tolist()                          # the row is not changed
+        # A field not given repeats its last values.
+        got = deserialize_message(writer(stamp_ns, values), JointState)
+        assert got == reference(stamp_ns, values, velocity=velocity, effort=effort)
     with pytest.raises(contracts.ContractViolation):
         writer(0, [1.0] * (len(names) + 1))
+    with pytest.raises(contracts.ContractViolation, match='a row of 9 values, 10 expected'):
+        writer.taker([[0] * len(names), [0] * velocity_count, [0] * effort_count], 10)(
+            0, [1.0] * 9)
+    if names:
+        with pytest.raises(contracts.ContractViolation, match='outside rows of 10'):
+            writer.taker([[10] * len(names), [0] * velocity_count, [0] * effort_count], 10)
+    with pytest.raises(contracts.ContractViolation, match='columns of lengths'):
+        writer.taker([[0] * (len(names) + 1), [0] * velocity_count, [0] * effort_count], 10)
     fallback = joint_state_writer(contracts.DIFFERENTIATOR_STATES)
     assert isinstance(fallback, SerializedJointStateWriter)
+
+
+def test_serialized_writer_packs_long_layouts_with_uninitialised_padding() -> None:
+    """The middleware leaves padding bytes as they were: a layout of 33 names (the
+    parameters of three laws side by side) gets a serialised writer, and its messages
+    deserialise to the object's."""
+    names = [f'adaptive/theta{i}' for i in range(33)]
+    writer = joint_state_writer(contracts.MULTI_MODE_PARAMETERS, names)
+    assert isinstance(writer, SerializedJointStateWriter)
+    values = np.linspace(-1.0, 1.0, 33)
+    assert deserialize_message(writer(5, values), JointState) == (
+        contracts.MULTI_MODE_PARAMETERS.writer(names)(5, values))
+
+
+def test_bytes_publisher_takes_the_handle_only_for_bytes(ros_context: object) -> None:
+    node = Node('publisher_probe', context=ros_context)
+    try:
+        publisher = node.create_publisher(JointState, '/probe/bytes', contracts.SAMPLE_QOS)
+        serialised = SerializedJointStateWriter(contracts.MULTI_MODE_MODAL, ['a'], 1, 1)
+        objects = MessageJointStateWriter(contracts.MULTI_MODE_MODAL, ['a'], 1, 1)
+        assert bytes_publisher(publisher, serialised) == publisher.handle.publish_raw
+        assert bytes_publisher(publisher, objects) == publisher.publish
+        bytes_publisher(publisher, objects)(objects(1, [1.0], velocity=[2.0], effort=[3.0]))
+        bytes_publisher(publisher, serialised)(serialised(1, [1.0], velocity=[2.0],
+                                                          effort=[3.0]))
+    finally:
+        node.destroy_node()
 
 
 def test_message_writer_has_the_same_interface() -> None:
@@ -346,6 +389,12 @@ def test_message_writer_has_the_same_interface() -> None:
     outputs = np.array([3.0, 2.0, 1.0])
     msg = writer.take(7, outputs, [np.array([2]), np.array([1]), np.array([0])])
     assert (list(msg.position), list(msg.velocity), list(msg.effort)) == ([1.0], [2.0], [3.0])
+    msg = writer.taker([[2], [1], [0]], 3)(7, [3.0, 2.0, 1.0])
+    assert (list(msg.position), list(msg.velocity), list(msg.effort)) == ([1.0], [2.0], [3.0])
+    with pytest.raises(contracts.ContractViolation, match='a row of 2 values'):
+        writer.taker([[2], [1], [0]], 3)(7, [3.0, 2.0])
+    with pytest.raises(contracts.ContractViolation, match='outside rows'):
+        writer.taker([[3], [1], [0]], 3)
     msg = writer(8, [4.0], velocity=[5.0], effort=[6.0])
     assert contracts.stamp_to_ns(msg.header.stamp) == 8 and list(msg.effort) == [6.0]
 

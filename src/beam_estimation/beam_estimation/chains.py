@@ -125,6 +125,11 @@ class SideBySide:
         self.channel_names: tuple[str, ...] = tuple(
             f'{key}/{name}' for key, est in self.estimators.items()
             for name in est.channel_names)
+        self._lists = [est.step_list for est in self.estimators.values()
+                       if hasattr(est, 'step_list')]
+        if len(self._lists) != len(self.estimators):
+            self._lists = [lambda y, u, est=est: est.step(y, u).tolist()
+                           for est in self.estimators.values()]
 
     @property
     def rejected_updates(self) -> int:
@@ -141,6 +146,16 @@ class SideBySide:
         if self._only is not None:
             return self._only.step(y, u)
         return np.concatenate([est.step(y, u) for est in self.estimators.values()])
+
+    def step_list(self, y: float, u: float) -> list[float]:
+        """:meth:`step` as a list of floats, for multi-mode estimators (which have
+        ``step_list``)."""
+        if self._only is not None:
+            return self._only.step_list(y, u)
+        row: list[float] = []
+        for est in self._lists:
+            row += est(y, u)
+        return row
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
         """Each estimator's batch, side by side: (N, len(channel_names)).

@@ -18,7 +18,7 @@ from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.differentiator import LevantDifferentiator, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
-from beam_estimation.serialized_writer import joint_state_writer
+from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 
 PARAMETERS = {
     'lipschitz_bound': (50.0, float_descriptor(
@@ -52,6 +52,7 @@ class DifferentiatorNode(EstimatorNode):
             contracts.DIFFERENTIATOR_STATES.msg_type, contracts.DIFFERENTIATOR_STATES.name,
             contracts.DIFFERENTIATOR_STATES.qos)
         self._write = joint_state_writer(contracts.DIFFERENTIATOR_STATES)
+        self._publish = bytes_publisher(self._pub, self._write)
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
@@ -65,7 +66,7 @@ class DifferentiatorNode(EstimatorNode):
 
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """x1_hat, x2_hat."""
-        self._pub.publish(self._write(stamp_ns, outputs))
+        self._publish(self._write(stamp_ns, outputs))
 
 
 def main(args: Sequence[str] | None = None) -> int:

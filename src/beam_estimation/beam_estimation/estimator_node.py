@@ -14,9 +14,10 @@ bench); with ``input_source = command`` it is the last command stamped before t_
 
 The per-sample path is kept short: a measurement with the contract's channels and finite
 values is read without the general decode, the gate's usual verdict is a shared constant,
-and the outputs go out as serialised messages refilled in place
+and the outputs go out as serialised messages packed per sample
 (:mod:`beam_estimation.serialized_writer`), which subscribers receive exactly as the
-message objects.
+message objects; :meth:`EstimatorNode.publish_if_finite` lets a node check and publish
+its outputs in one pass (the multi-mode node does, from one list of floats).
 """
 
 from __future__ import annotations
@@ -165,6 +166,14 @@ class EstimatorNode(Node, ABC):
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """Publish one sample's outputs (all finite; checked by the caller)."""
 
+    def publish_if_finite(self, stamp_ns: int, outputs: Any) -> bool:
+        """Publish the outputs if every number in them is finite; False if not (nothing is
+        published then). Subclasses may check and publish in one pass."""
+        if all_finite(outputs):
+            self.publish_outputs(stamp_ns, outputs)
+            return True
+        return False
+
     def rebuild(self, values: dict[str, Any]) -> None:
         """Apply accepted runtime parameters. The default rebuilds the algorithm, which
         restarts it; subclasses carry estimates over where the algorithm allows it."""
@@ -279,8 +288,7 @@ class EstimatorNode(Node, ABC):
     def _process(self, stamp_ns: int, y: float, u: float) -> None:
         outputs = self.step_algorithm(y, u)
         self._last = (y, u)
-        if all_finite(outputs):
-            self.publish_outputs(stamp_ns, outputs)
+        if self.publish_if_finite(stamp_ns, outputs):
             self.counters['published'] += 1
         else:
             self.counters['non_finite_outputs'] += 1

@@ -1818,9 +1818,12 @@ class MultiModeEstimator:
 
     def _published(self) -> FloatArray:
         """The published vector of the current state (a new array)."""
-        return np.concatenate((self._theta, self._modal, (
-            self.lambda_min_p, self.excitation_level, float(self.modal_valid),
-            float(self.frozen))))
+        return np.array(self._published_list())
+
+    def _published_list(self) -> list[float]:
+        """:meth:`_published` as a list of floats."""
+        return [*self._theta_list, *self._modal, self.lambda_min_p, self.excitation_level,
+                float(self.modal_valid), float(self.frozen)]
 
     # -- shared pieces -------------------------------------------------------------------
 
@@ -1863,10 +1866,10 @@ class MultiModeEstimator:
             return _spd_solve(system, right)
         return _scaled_solve(system, right)
 
-    def _first(self, y: float) -> FloatArray:
+    def _first(self, y: float) -> list[float]:
         """Sample k = 0: nothing advances."""
         self.regressor._first(y)
-        return self._published()
+        return self._published_list()
 
     # -- one sample ----------------------------------------------------------------------
 
@@ -1903,10 +1906,11 @@ class MultiModeEstimator:
         memory = stack[self._memory]
         return _spd_solve(memory[:self.parameter_count], memory[self.parameter_count])
 
-    def _advance_one(self, y: float, u: float) -> FloatArray | None:
+    def _advance_one(self, y: float, u: float) -> list[float] | None:
         """One finite sample of index >= 1, with the operations of :meth:`_advance`.
 
-        Returns the published vector, or None if the sample is refused (nothing changed).
+        Returns the published vector as a list, or None if the sample is refused (nothing
+        changed).
         """
         regressor = self.regressor
         index = regressor.sample_index
@@ -1975,8 +1979,8 @@ class MultiModeEstimator:
         self.frozen = frozen
         self.lambda_min_p = lambda_p
         self.excitation_level = level
-        return np.array([*theta_list, *self._modal, lambda_p, level, float(self.modal_valid),
-                         float(frozen)])
+        return [*theta_list, *self._modal, lambda_p, level, float(self.modal_valid),
+                float(frozen)]
 
     # -- many samples --------------------------------------------------------------------
 
@@ -2207,10 +2211,15 @@ class MultiModeEstimator:
         u : float
             Piezo voltage [V] held over [t_(k-1), t_k) (unused at k = 0).
         """
+        return np.array(self.step_list(y, u))
+
+    def step_list(self, y: float, u: float) -> list[float]:
+        """:meth:`step` with the published vector as a new list of floats (for a node, which
+        packs the floats into its messages: no array in between)."""
         y, u = float(y), float(u)
         if not (-math.inf < y < math.inf and -math.inf < u < math.inf):
             self.rejected_updates += 1
-            return self._published()
+            return self._published_list()
         if self.regressor.sample_index == 0:
             return self._first(y)
         if _extobj_contextvar is None:
@@ -2224,7 +2233,7 @@ class MultiModeEstimator:
                 _extobj_contextvar.reset(token)
         if output is None:
             self.rejected_updates += 1
-            return self._published()
+            return self._published_list()
         return output
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:

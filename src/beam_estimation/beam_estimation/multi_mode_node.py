@@ -12,6 +12,7 @@ Run: ``ros2 run beam_estimation multi_mode_estimator --ros-args -p method:=adapt
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any, Sequence
 
@@ -32,7 +33,7 @@ from beam_estimation.multi_mode import (
     MultiModeEstimator,
     thesis_gains,
 )
-from beam_estimation.serialized_writer import joint_state_writer
+from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 
 THESIS = [0.0]
 
@@ -143,9 +144,9 @@ class MultiModeEstimatorNode(EstimatorNode):
         """See :func:`make_multi_mode`."""
         return make_multi_mode(sample_period_s, values)
 
-    def _make_layout(self) -> tuple[Any, ...]:
-        """Writers of both topics, with the columns of the outputs each field takes:
-        Theta/excitation, and omega/zeta/b_bar."""
+    def _make_layout(self) -> tuple[Any, Any, int, Any, Any]:
+        """Packers of both topics from a row of the outputs: Theta/excitation, and
+        omega/zeta/b_bar, with the row length and the publishers' functions."""
         n = int(self._values['n_modes'])
         param_cols, param_names, omega, zeta, gain, modal_names = [], [], [], [], [], []
         offset = 0
@@ -161,20 +162,37 @@ class MultiModeEstimatorNode(EstimatorNode):
             gain += [offset + names.index(f'b_bar{i}_m_per_s2_V') for i in range(1, n + 1)]
             modal_names += [f'{method}/mode{i}' for i in range(1, n + 1)]
             offset += len(names)
-        none = np.zeros(0, dtype=np.intp)
-        return (
-            joint_state_writer(contracts.MULTI_MODE_PARAMETERS, param_names),
-            (np.array(param_cols, dtype=np.intp), none, none),
-            joint_state_writer(contracts.MULTI_MODE_MODAL, modal_names, len(zeta), len(gain)),
-            tuple(np.array(cols, dtype=np.intp) for cols in (omega, zeta, gain)))
+        write_params = joint_state_writer(contracts.MULTI_MODE_PARAMETERS, param_names)
+        write_modal = joint_state_writer(contracts.MULTI_MODE_MODAL, modal_names, len(zeta),
+                                         len(gain))
+        return (write_params.taker((param_cols, [], []), offset),
+                write_modal.taker((omega, zeta, gain), offset), offset,
+                bytes_publisher(self._pub_params, write_params),
+                bytes_publisher(self._pub_modal, write_modal))
+
+    def step_algorithm(self, y: float, u: float) -> list[float]:
+        """The outputs as a list of floats (``SideBySide.step_list``)."""
+        return self.algorithm.step_list(y, u)
+
+    def publish_if_finite(self, stamp_ns: int, outputs: Any) -> bool:
+        """The finite test and both messages from one list of the outputs."""
+        row = outputs if isinstance(outputs, list) else np.asarray(
+            outputs, dtype=float).reshape(-1).tolist()
+        total = sum(row)
+        if not (-math.inf < total < math.inf or all(map(math.isfinite, row))):
+            return False
+        layout = self._layout
+        if layout is None or layout[2] != len(row):
+            layout = self._layout = self._make_layout()
+        take_params, take_modal, _, publish_params, publish_modal = layout
+        publish_params(take_params(stamp_ns, row))
+        publish_modal(take_modal(stamp_ns, row))
+        return True
 
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """Theta_hat with excitation, then omega/zeta/b_bar, per method."""
-        if self._layout is None:
-            self._layout = self._make_layout()
-        write_params, param_columns, write_modal, modal_columns = self._layout
-        self._pub_params.publish(write_params.take(stamp_ns, outputs, param_columns))
-        self._pub_modal.publish(write_modal.take(stamp_ns, outputs, modal_columns))
+        if not self.publish_if_finite(stamp_ns, outputs):
+            raise ValueError('multi-mode outputs must be finite')
 
 
 def main(args: Sequence[str] | None = None) -> int:

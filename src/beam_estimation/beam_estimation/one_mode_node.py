@@ -21,7 +21,7 @@ from beam_msgs_py.params import float_descriptor, text_descriptor
 from beam_estimation.differentiator import DifferentiatorSettings, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.one_mode import OneModeChain, OneModeGains
-from beam_estimation.serialized_writer import joint_state_writer
+from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 
 PARAMETERS = {
     'b11': (9.64, float_descriptor('Known modal input gain b11 = z1/m11 [m/(s^2 V)]',
@@ -84,6 +84,9 @@ class OneModeEstimatorNode(EstimatorNode):
         self._write_states = joint_state_writer(contracts.ONE_MODE_STATES)
         self._write_params = joint_state_writer(contracts.ONE_MODE_PARAMETERS)
         self._write_modal = joint_state_writer(contracts.ONE_MODE_MODAL, ['mode1'], 1, 1)
+        self._publish_states = bytes_publisher(self._pub_states, self._write_states)
+        self._publish_params = bytes_publisher(self._pub_params, self._write_params)
+        self._publish_modal = bytes_publisher(self._pub_modal, self._write_modal)
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
@@ -108,10 +111,10 @@ class OneModeEstimatorNode(EstimatorNode):
         """States, Theta_hat, omega/zeta/b11."""
         values, excitation, frozen = outputs
         x1, x2, theta1, theta2, omega, zeta = values.tolist()
-        self._pub_states.publish(self._write_states(stamp_ns, (x1, x2)))
-        self._pub_params.publish(self._write_params(
+        self._publish_states(self._write_states(stamp_ns, (x1, x2)))
+        self._publish_params(self._write_params(
             stamp_ns, (theta1, theta2, excitation, frozen)))
-        self._pub_modal.publish(self._write_modal(
+        self._publish_modal(self._write_modal(
             stamp_ns, (omega,), velocity=(zeta,), effort=(self.algorithm.estimator.b11,)))
 
 

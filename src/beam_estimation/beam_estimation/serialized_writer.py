@@ -1,4 +1,4 @@
-"""JointState outputs kept serialised and refilled in place, for publishing at a high rate.
+"""JointState outputs packed into their serialised bytes, for publishing at a high rate.
 
 Publishing a ``sensor_msgs/JointState`` object costs rclpy a conversion to C and a
 serialisation on every call: 6-8 us for an estimator's outputs (most of it for the channel
@@ -8,17 +8,24 @@ serialises the message of one fixed layout (names and the lengths of position, v
 effort) once, with the middleware's own serialiser, finds where the stamp and the values sit
 in those bytes (by the XCDR1 layout rules, checked against probe values), keeps only the data
 (the serialiser's buffer has slack after it, which a publisher does not send and rosbags
-refuses), and then only writes the stamp and the values of each sample into its copy.
-Subscribers receive exactly the message an object would give: the writer checks that at
-construction by deserialising a refilled buffer, and :func:`joint_state_writer` falls back to
-the message object (:class:`beam_msgs_py.contracts.JointStateWriter`) if it does not hold.
+refuses), and then packs each sample's stamp and values between the constant pieces of those
+bytes with one ``struct`` call (0.3 us for an estimator's 18 numbers; refilling a numpy copy
+of the buffer and taking its bytes cost 2.4 us).
+Subscribers receive exactly the message an object would give: the writer checks at
+construction that packing the probe values gives the middleware's bytes and that packing
+other values deserialises to the message an object gives, and :func:`joint_state_writer` falls
+back to the message object (:class:`beam_msgs_py.contracts.JointStateWriter`) if that does not
+hold. :meth:`SerializedJointStateWriter.taker` picks a message's numbers from a list of a
+node's outputs by one ``itemgetter``; :func:`bytes_publisher` hands the bytes to the
+publisher's middleware handle.
 """
 
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 import struct
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 from beam_msgs_py import contracts
 import numpy as np
@@ -80,7 +87,7 @@ class SerializedJointStateWriter:
     Raises
     ------
     LayoutError
-        The middleware's serialisation is not one this writer can refill (then publish
+        The middleware's serialisation is not one this writer can pack (then publish
         message objects instead; :func:`joint_state_writer` does).
     """
 
@@ -101,27 +108,31 @@ class SerializedJointStateWriter:
         self._stamp = struct.Struct(order + 'iI')
         self._stamp_offset = self._find(data, self._stamp.pack(_PROBE_SEC, _PROBE_NANOSEC))
         offsets = [self._find(data, struct.pack(order + 'd', v)) for v in values]
-        # An aligned copy of the bytes, so that each run of doubles is a plain float view.
-        shift = (-(offsets[0] if offsets else 0)) % 8
-        storage = np.zeros(len(data) + 16, dtype=np.uint8)
-        start = (shift - storage.ctypes.data) % 8
-        self._buffer = storage[start:start + len(data)]
-        self._buffer[:] = np.frombuffer(data, dtype=np.uint8)
-        self._runs: list[NDArray[np.float64]] = []
-        self._packers: list[tuple[struct.Struct, int]] = []
         starts, self._length = _cdr_layout(message.header.frame_id, self.names, self.counts)
         if self._length > len(data) or self._stamp_offset != 4:
             raise LayoutError(f'{self.topic}: not the XCDR1 layout of a JointState')
+        # One struct for the whole message: the constant bytes (encapsulation header; frame
+        # id, names and position count; velocity count; effort count; whatever follows the
+        # data, nothing for XCDR1) as strings, with the stamp and the three runs of doubles
+        # between them. The middleware's own serialiser leaves slack after the data (8 bytes
+        # for two empty fields, say); a publisher sends, and rosbags accepts, only the data.
+        cuts = [0, self._stamp_offset, self._stamp_offset + self._stamp.size]
         first = 0
         for count, where in zip(self.counts, starts):
             if offsets[first:first + count] != list(range(where, where + 8 * count, 8)):
                 raise LayoutError(f'{self.topic}: the values are not where XCDR1 puts them')
-            self._runs.append(self._buffer[where:where + 8 * count].view(order + 'f8'))
-            self._packers.append((struct.Struct(f'{order}{count}d'), where))
+            cuts += [where, where + 8 * count]
             first += count
-        # The middleware's own serialiser leaves slack after the data (8 bytes for two empty
-        # fields, say); a publisher sends, and rosbags accepts, only the data.
-        self._buffer = self._buffer[:self._length]
+        cuts.append(self._length)
+        self._head = data[cuts[0]:cuts[1]]
+        self._pieces = [data[cuts[i]:cuts[i + 1]] for i in range(2, len(cuts), 2)]
+        self._pack = struct.Struct(order + f'{len(self._head)}siI' + ''.join(
+            f'{len(piece)}s{count}d' for piece, count in zip(self._pieces, self.counts))
+            + f'{len(self._pieces[-1])}s').pack
+        self._fields: list[Sequence[float]] = [[0.0] * count for count in self.counts]
+        stamp_ns = contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC
+        if self(stamp_ns, runs[0], velocity=runs[1], effort=runs[2]) != data[:self._length]:
+            raise LayoutError(f'{self.topic}: packing the probe does not give its bytes')
         self._check(values)
 
     @staticmethod
@@ -136,53 +147,75 @@ class SerializedJointStateWriter:
         return [list(values[:n]), list(values[n:n + v]), list(values[n + v:])]
 
     def _check(self, values: list[float]) -> None:
-        """A refilled buffer deserialises to the message an object gives."""
+        """Packed bytes of other values deserialise to the message an object gives (byte
+        for byte they may differ from the middleware's own serialisation in the padding,
+        which is not initialised)."""
         stamp_ns = 1_234_567_891_011_121_314
         trial = [math.ldexp(v, 3) - 7.0 for v in values]
         runs = self._split(trial)
-        sec, nanosec = divmod(stamp_ns, contracts.NANOSECONDS_PER_SECOND)
-        self._stamp.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
-        for run, items in zip(self._runs, runs):
-            run[:] = items
-        got = deserialize_message(self._buffer.tobytes(), JointState)
         want = contracts.JointStateWriter(self.topic, self.names)(
             stamp_ns, runs[0], velocity=runs[1], effort=runs[2])
-        if got != want:
-            raise LayoutError(f'{self.topic}: a refilled buffer does not deserialise to the '
-                              'message')
-        for run in self._runs:
-            run[:] = 0.0
+        packed = self(stamp_ns, runs[0], velocity=runs[1], effort=runs[2])
+        self._fields = [[0.0] * count for count in self.counts]
+        if deserialize_message(packed, JointState) != want:
+            raise LayoutError(f'{self.topic}: packed bytes are not the serialised message')
 
     def __call__(self, stamp_ns: int, values: Sequence[float] | NDArray[np.float64],
                  velocity: Sequence[float] | None = None,
                  effort: Sequence[float] | None = None) -> bytes:
         """The serialised message of sample ``stamp_ns`` [ns]: ``values`` in ``position``,
-        and ``velocity`` and ``effort`` (of their fixed lengths) where given."""
+        and ``velocity`` and ``effort`` (of their fixed lengths) where given; a field not
+        given repeats its last values (zeros at first)."""
         sec, nanosec = divmod(int(stamp_ns), contracts.NANOSECONDS_PER_SECOND)
-        self._stamp.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
-        for (packer, where), items in zip(self._packers, (values, velocity, effort)):
+        fields = self._fields
+        for field, (items, count) in enumerate(zip((values, velocity, effort), self.counts)):
             if items is None:
                 continue
             if isinstance(items, np.ndarray):
                 items = items.tolist()
-            try:
-                packer.pack_into(self._buffer, where, *items)
-            except struct.error:
+            if len(items) != count:
                 raise contracts.ContractViolation(
-                    f'{self.topic}: {len(items)} values for a field of '
-                    f'{packer.size // 8}') from None
-        return self._buffer.tobytes()
+                    f'{self.topic}: {len(items)} values for a field of {count}')
+            fields[field] = tuple(items)
+        pieces = self._pieces
+        return self._pack(self._head, sec, nanosec, pieces[0], *fields[0], pieces[1],
+                          *fields[1], pieces[2], *fields[2], pieces[3])
+
+    def taker(self, columns: Sequence[Sequence[int]], row_length: int
+              ) -> Callable[[int, list[float]], bytes]:
+        """A function ``(stamp_ns, row) -> bytes`` for rows (lists of ``row_length`` floats):
+        position, velocity, effort = ``row[columns[i]]`` (one index sequence per field, of
+        the field's length). Picking and packing are one C call each."""
+        picked = [[int(i) for i in index] for index in columns]
+        if [len(index) for index in picked] != list(self.counts):
+            raise contracts.ContractViolation(
+                f'{self.topic}: columns of lengths {[len(i) for i in picked]} for fields of '
+                f'{list(self.counts)}')
+        if any(not 0 <= i < row_length for index in picked for i in index):
+            raise contracts.ContractViolation(
+                f'{self.topic}: a column outside rows of {row_length} values')
+        # The constant pieces go after the row, where negative indices pick them.
+        order = [-4, *picked[0], -3, *picked[1], -2, *picked[2], -1]
+        pick = itemgetter(*order)
+        pack, head, pieces = self._pack, self._head, list(self._pieces)
+        divide = divmod
+        per_second = contracts.NANOSECONDS_PER_SECOND
+
+        def take(stamp_ns: int, row: list[float]) -> bytes:
+            if len(row) != row_length:
+                raise contracts.ContractViolation(
+                    f'{self.topic}: a row of {len(row)} values, {row_length} expected')
+            sec, nanosec = divide(stamp_ns, per_second)
+            return pack(head, sec, nanosec, *pick(row + pieces))
+        return take
 
     def take(self, stamp_ns: int, outputs: NDArray[np.float64],
              columns: Sequence[NDArray[np.intp]]) -> bytes:
         """The serialised message with position, velocity, effort = ``outputs[columns[i]]``
-        (one index array per field, of the field's length; all indices valid)."""
-        sec, nanosec = divmod(int(stamp_ns), contracts.NANOSECONDS_PER_SECOND)
-        self._stamp.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
-        for run, index in zip(self._runs, columns):
-            if index.size:
-                outputs.take(index, out=run, mode='clip')    # no buffering; indices valid
-        return self._buffer.tobytes()
+        (one index array per field, of the field's length; all indices valid). For many
+        samples of one layout, :meth:`taker` is faster."""
+        row = np.asarray(outputs, dtype=float).reshape(-1).tolist()
+        return self.taker(columns, len(row))(int(stamp_ns), row)
 
 
 class MessageJointStateWriter:
@@ -191,6 +224,7 @@ class MessageJointStateWriter:
     def __init__(self, topic: contracts.TopicContract, names: Sequence[str],
                  velocity_count: int = 0, effort_count: int = 0) -> None:
         self._write = topic.writer(names)
+        self.topic_name = topic.name
         self.names = self._write.names
         self.counts = (len(self.names), int(velocity_count), int(effort_count))
 
@@ -199,6 +233,25 @@ class MessageJointStateWriter:
                  effort: Sequence[float] | None = None) -> JointState:
         """The message of sample ``stamp_ns`` [ns] (see :class:`JointStateWriter`)."""
         return self._write(stamp_ns, values, velocity=velocity, effort=effort)
+
+    def taker(self, columns: Sequence[Sequence[int]], row_length: int
+              ) -> Callable[[int, list[float]], JointState]:
+        """As :meth:`SerializedJointStateWriter.taker`."""
+        picked = [np.array([int(i) for i in index], dtype=np.intp) for index in columns]
+        if [index.size for index in picked] != list(self.counts):
+            raise contracts.ContractViolation(
+                f'{self.topic_name}: columns of lengths {[i.size for i in picked]} for fields '
+                f'of {list(self.counts)}')
+        if any(not 0 <= i < row_length for index in picked for i in index.tolist()):
+            raise contracts.ContractViolation(
+                f'{self.topic_name}: a column outside rows of {row_length} values')
+
+        def take(stamp_ns: int, row: list[float]) -> JointState:
+            if len(row) != row_length:
+                raise contracts.ContractViolation(
+                    f'{self.topic_name}: a row of {len(row)} values, {row_length} expected')
+            return self.take(stamp_ns, np.array(row), picked)
+        return take
 
     def take(self, stamp_ns: int, outputs: NDArray[np.float64],
              columns: Sequence[NDArray[np.intp]]) -> JointState:
@@ -222,3 +275,18 @@ def joint_state_writer(topic: contracts.TopicContract, names: Sequence[str] | No
         return SerializedJointStateWriter(topic, names, velocity_count, effort_count)
     except LayoutError:
         return MessageJointStateWriter(topic, names, velocity_count, effort_count)
+
+
+def bytes_publisher(publisher: Any, writer: Any) -> Callable[[Any], None]:
+    """The fastest way to publish what ``writer`` returns on ``publisher``.
+
+    For serialised bytes that is the publisher's middleware handle (``publish_raw``), which
+    skips ``Publisher.publish``'s type checks and its context manager on the handle (0.8 us
+    of the 1.7 us of a publish without subscribers); message objects, or an rclpy without
+    that handle method, go through ``Publisher.publish``. Call it only while the node is
+    alive (a destroyed handle raises instead of publishing).
+    """
+    raw = getattr(getattr(publisher, 'handle', None), 'publish_raw', None)
+    if isinstance(writer, SerializedJointStateWriter) and callable(raw):
+        return raw
+    return publisher.publish

@@ -20,7 +20,7 @@ from beam_msgs_py.params import float_descriptor, text_descriptor
 
 from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
 from beam_estimation.estimator_node import EstimatorNode
-from beam_estimation.serialized_writer import joint_state_writer
+from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
 
@@ -81,6 +81,7 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
             contracts.DISTURBANCE_ESTIMATE.msg_type, contracts.DISTURBANCE_ESTIMATE.name,
             contracts.DISTURBANCE_ESTIMATE.qos)
         self._write: Any = None
+        self._publish: Any = None
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
@@ -92,7 +93,8 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
         if self._write is None or self._write.names != self.algorithm.channel_names:
             self._write = joint_state_writer(contracts.DISTURBANCE_ESTIMATE,
                                              self.algorithm.channel_names)
-        self._pub.publish(self._write(stamp_ns, outputs))
+            self._publish = bytes_publisher(self._pub, self._write)
+        self._publish(self._write(stamp_ns, outputs))
 
 
 def main(args: Sequence[str] | None = None) -> int:
