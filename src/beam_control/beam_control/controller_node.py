@@ -44,6 +44,7 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 from beam_msgs_py.static_executor import check_executor_name, executor_parameter
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -254,8 +255,11 @@ class ControllerNode(Node):
         self._pub_diag = self.create_publisher(
             contracts.CONTROL_DIAGNOSTICS.msg_type, contracts.CONTROL_DIAGNOSTICS.name,
             contracts.CONTROL_DIAGNOSTICS.qos)
-        self._write_command = contracts.COMMAND.writer()
-        self._write_state = contracts.CONTROLLER_STATE.writer()
+        # Serialised once and packed per sample (5 us less per topic than message objects).
+        self._write_command = joint_state_writer(contracts.COMMAND)
+        self._write_state = joint_state_writer(contracts.CONTROLLER_STATE)
+        self._publish_command = bytes_publisher(self._pub_command, self._write_command)
+        self._publish_state = bytes_publisher(self._pub_state, self._write_state)
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
         self._diag_every = max(1, int(round(
@@ -357,8 +361,8 @@ class ControllerNode(Node):
         if not math.isfinite(command):  # the law guarantees this; never publish one anyway
             self.counters['non_finite_commands'] += 1
             command = self.safe_command_v
-        self._pub_command.publish(self._write_command(stamp_ns, (command,)))
-        self._pub_state.publish(self._write_state(stamp_ns, (
+        self._publish_command(self._write_command(stamp_ns, (command,)))
+        self._publish_state(self._write_state(stamp_ns, (
             step.x1, step.x2, step.z, step.unknown_dynamics_mps2, step.parameters[0],
             step.parameters[1], _finite(step.requested_v), float(step.saturated),
             float(step.adaptation_frozen))))
@@ -372,7 +376,7 @@ class ControllerNode(Node):
     def _answer_invalid(self, msg: Any) -> None:
         """A broken sample still gets its 0 V answer, so a lockstep plant keeps going."""
         stamp_ns = contracts.stamp_to_ns(msg.header.stamp)
-        self._pub_command.publish(self._write_command(stamp_ns, (self.safe_command_v,)))
+        self._publish_command(self._write_command(stamp_ns, (self.safe_command_v,)))
         self._publish_diagnostics(stamp_ns)
 
     @property
@@ -418,7 +422,7 @@ class ControllerNode(Node):
 
     def _publish_zero(self, periods: int) -> None:
         self._watchdog_stamp_ns += periods * self.period_ns
-        self._pub_command.publish(self._write_command(self._watchdog_stamp_ns,
+        self._publish_command(self._write_command(self._watchdog_stamp_ns,
                                                       (self.safe_command_v,)))
         self.counters['watchdog_commands'] += 1
 

@@ -15,10 +15,10 @@ from typing import Any, Sequence
 from beam_msgs_py import contracts
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 
 from beam_estimation.differentiator import LevantDifferentiator, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
-from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 
 PARAMETERS = {
     'lipschitz_bound': (50.0, float_descriptor(

@@ -15,7 +15,7 @@ bench); with ``input_source = command`` it is the last command stamped before t_
 The per-sample path is kept short: a measurement with the contract's channels and finite
 values is read without the general decode, the gate's usual verdict is a shared constant,
 and the outputs go out as serialised messages packed per sample
-(:mod:`beam_estimation.serialized_writer`), which subscribers receive exactly as the
+(:mod:`beam_msgs_py.serialized_writer`), which subscribers receive exactly as the
 message objects; :meth:`EstimatorNode.publish_if_finite` lets a node check and publish
 its outputs in one pass (the multi-mode node does, from one list of floats).
 """

@@ -19,6 +19,7 @@ from typing import Any, Sequence
 from beam_msgs_py import contracts
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
@@ -33,7 +34,6 @@ from beam_estimation.multi_mode import (
     MultiModeEstimator,
     thesis_gains,
 )
-from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 
 THESIS = [0.0]
 

@@ -17,11 +17,11 @@ from typing import Any, Sequence
 from beam_msgs_py import contracts
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 
 from beam_estimation.differentiator import DifferentiatorSettings, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.one_mode import OneModeChain, OneModeGains
-from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 
 PARAMETERS = {
     'b11': (9.64, float_descriptor('Known modal input gain b11 = z1/m11 [m/(s^2 V)]',

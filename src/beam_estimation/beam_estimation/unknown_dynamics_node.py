@@ -17,10 +17,10 @@ from typing import Any, Sequence
 from beam_msgs_py import contracts
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 
 from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
 from beam_estimation.estimator_node import EstimatorNode
-from beam_estimation.serialized_writer import bytes_publisher, joint_state_writer
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
 

@@ -35,6 +35,7 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 from beam_msgs_py.static_executor import (
     check_executor_name,
     executor_parameter,
@@ -242,9 +243,16 @@ class PlantNode(Node):
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
-        self._write_measurement = contracts.MEASUREMENT.writer()
-        self._write_output = contracts.TRUE_OUTPUT.writer()
-        self._write_state = contracts.TRUE_STATE.writer(self._truth_names)
+        # Serialised once and packed per sample (5 us less per topic than message objects).
+        self._write_measurement = joint_state_writer(contracts.MEASUREMENT)
+        self._write_output = joint_state_writer(contracts.TRUE_OUTPUT)
+        self._write_state = joint_state_writer(
+            contracts.TRUE_STATE, self._truth_names,
+            len(self._truth_names) if self._has_velocity else 0)
+        self._publish_measurement_bytes = bytes_publisher(self._pub_measurement,
+                                                          self._write_measurement)
+        self._publish_output = bytes_publisher(self._pub_output, self._write_output)
+        self._publish_state = bytes_publisher(self._pub_state, self._write_state)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._publish_modal_parameters()
         if self.mode == 'lockstep':
@@ -491,10 +499,10 @@ class PlantNode(Node):
             # so the measurement goes out first; the other topics cost the controller nothing.
             self._publish_measurement(sample)
         self._pub_clock.publish(contracts.clock_message(stamp))
-        self._pub_output.publish(self._write_output(stamp, sample.true))
+        self._publish_output(self._write_output(stamp, sample.true))
         rows = sim.simulator.state_rows(self._truth_rows)
         count = len(self._truth_names)
-        self._pub_state.publish(self._write_state(
+        self._publish_state(self._write_state(
             stamp, rows[:count], velocity=rows[count:] if self._has_velocity else None))
         self.counters['samples'] += 1
         if sample.index % self._diag_every == 0:
@@ -508,7 +516,7 @@ class PlantNode(Node):
         message = self._write_measurement(sample.stamp_ns, sample.measured)
         if self.latency_log_path:
             self._record_publish(sample.index)
-        self._pub_measurement.publish(message)
+        self._publish_measurement_bytes(message)
 
     def _finish(self) -> None:
         self.done = True

@@ -27,11 +27,12 @@ from operator import itemgetter
 import struct
 from typing import Any, Callable, Sequence
 
-from beam_msgs_py import contracts
 import numpy as np
 from numpy.typing import NDArray
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+
+from beam_msgs_py import contracts
 
 _PROBE_SEC = 0x3A5C7E91
 _PROBE_NANOSEC = 0x2B4D6F13        # < 1e9
