@@ -73,6 +73,20 @@ class LayoutError(RuntimeError):
     """The serialised message does not have the layout the writer relies on."""
 
 
+def _checked_columns(topic: str, counts: Sequence[int], columns: Sequence[Sequence[int]],
+                     row_length: int) -> list[list[int]]:
+    """The columns of a taker as lists of ints: one per field, of the field's length, each
+    index within rows of ``row_length`` values."""
+    picked = [[int(i) for i in index] for index in columns]
+    if [len(index) for index in picked] != list(counts):
+        raise contracts.ContractViolation(
+            f'{topic}: columns of lengths {[len(i) for i in picked]} for fields of '
+            f'{list(counts)}')
+    if any(not 0 <= i < row_length for index in picked for i in index):
+        raise contracts.ContractViolation(f'{topic}: a column outside rows of {row_length} values')
+    return picked
+
+
 class SerializedJointStateWriter:
     """One JointState layout, serialised once; each call writes a sample into the bytes.
 
@@ -187,14 +201,7 @@ class SerializedJointStateWriter:
         """A function ``(stamp_ns, row) -> bytes`` for rows (lists of ``row_length`` floats):
         position, velocity, effort = ``row[columns[i]]`` (one index sequence per field, of
         the field's length). Picking and packing are one C call each."""
-        picked = [[int(i) for i in index] for index in columns]
-        if [len(index) for index in picked] != list(self.counts):
-            raise contracts.ContractViolation(
-                f'{self.topic}: columns of lengths {[len(i) for i in picked]} for fields of '
-                f'{list(self.counts)}')
-        if any(not 0 <= i < row_length for index in picked for i in index):
-            raise contracts.ContractViolation(
-                f'{self.topic}: a column outside rows of {row_length} values')
+        picked = _checked_columns(self.topic, self.counts, columns, row_length)
         # The constant pieces go after the row, where negative indices pick them.
         order = [-4, *picked[0], -3, *picked[1], -2, *picked[2], -1]
         pick = itemgetter(*order)
@@ -238,14 +245,8 @@ class MessageJointStateWriter:
     def taker(self, columns: Sequence[Sequence[int]], row_length: int
               ) -> Callable[[int, list[float]], JointState]:
         """As :meth:`SerializedJointStateWriter.taker`."""
-        picked = [np.array([int(i) for i in index], dtype=np.intp) for index in columns]
-        if [index.size for index in picked] != list(self.counts):
-            raise contracts.ContractViolation(
-                f'{self.topic_name}: columns of lengths {[i.size for i in picked]} for fields '
-                f'of {list(self.counts)}')
-        if any(not 0 <= i < row_length for index in picked for i in index.tolist()):
-            raise contracts.ContractViolation(
-                f'{self.topic_name}: a column outside rows of {row_length} values')
+        picked = [np.array(index, dtype=np.intp) for index in _checked_columns(
+            self.topic_name, self.counts, columns, row_length)]
 
         def take(stamp_ns: int, row: list[float]) -> JointState:
             if len(row) != row_length:
