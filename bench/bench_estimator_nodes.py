@@ -1,8 +1,11 @@
 """Cost of each estimator node's measurement callback, per sample.
 
 Each node is built in-process and its ``on_measurement`` callback is called directly with
-prepared messages of a 7 Hz square-wave run of the one-mode plant, so the figure is the
+prepared measurements of a 7 Hz square-wave run of the one-mode plant, so the figure is the
 whole callback: decode, admission, the algorithm, encode and publish (no subscriber). The
+measurements are the bytes the subscription delivers (as the plant packs them); the column
+"objects" feeds message objects instead, as rclpy would after deserialising them itself
+(about 13 us more per sample, in the executor, not counted there). The
 target is <= 50 us per sample for each node, so that all of them fit in the 1250 us of an
 800 Hz loop. The multi-mode laws are also timed with ``modal_every_n_samples`` = 4 (the
 extraction at every fourth sample). ``--repeats N`` builds each node N times and prints the
@@ -20,6 +23,7 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from beam_msgs_py import contracts  # noqa: E402
+from beam_msgs_py.serialized_writer import joint_state_writer  # noqa: E402
 from beam_plant.plant import PlantConfig, PlantSimulation  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
@@ -65,32 +69,43 @@ def messages() -> list[object]:
             for i, row in enumerate(measured)]
 
 
+def packed(msgs: list[object]) -> list[bytes]:
+    """The measurements as the plant publishes them (and a raw subscription delivers)."""
+    write = joint_state_writer(contracts.MEASUREMENT)
+    return [write(contracts.stamp_to_ns(msg.header.stamp), list(msg.position))
+            for msg in msgs]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=1,
                         help='passes over the messages, each with a new node; the median is '
                              'printed (default 1)')
     args = parser.parse_args(argv)
-    msgs = messages()
+    objects = messages()
+    inputs = {'bytes': packed(objects), 'objects': objects}
     context = Context()
     rclpy.init(context=context)
     print(f'Estimator node callbacks, {SAMPLES} samples each (target <= 50 us/sample)'
           + (f', median of {args.repeats} passes' if args.repeats > 1 else ''))
-    print(f'{"node":<38} {"us/sample":>10} {"published":>10}')
+    print(f'{"node":<38} {"us/sample":>10} {"objects":>10} {"published":>10}')
     try:
         for name, factory, params in node_factories():
-            costs = []
+            costs: dict[str, list[float]] = {kind: [] for kind in inputs}
+            published = []
             for _ in range(max(1, args.repeats)):
-                node = factory(context=context, parameter_overrides=params)  # type: ignore
-                callback = node.on_measurement
-                start = time.perf_counter()
-                for msg in msgs:
-                    callback(msg)
-                costs.append((time.perf_counter() - start) / SAMPLES)
-                published = node.counters['published']
-                node.destroy_node()
-            cost = statistics.median(costs)
-            print(f'{name:<38} {cost * 1e6:>10.1f} {published:>10}')
+                for kind, msgs in inputs.items():
+                    node = factory(context=context, parameter_overrides=params)  # type: ignore
+                    callback = node.on_measurement
+                    start = time.perf_counter()
+                    for msg in msgs:
+                        callback(msg)
+                    costs[kind].append((time.perf_counter() - start) / SAMPLES)
+                    published.append(node.counters['published'])
+                    node.destroy_node()
+            cost, cost_objects = (statistics.median(costs[kind]) for kind in inputs)
+            print(f'{name:<38} {cost * 1e6:>10.1f} {cost_objects * 1e6:>10.1f} '
+                  f'{min(published):>10}')
     finally:
         rclpy.try_shutdown(context=context)
     return 0

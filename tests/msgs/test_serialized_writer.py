@@ -6,16 +6,19 @@ from __future__ import annotations
 from beam_msgs_py import contracts
 from beam_msgs_py.serialized_writer import (
     bytes_publisher,
+    joint_state_reader,
     joint_state_writer,
     MessageJointStateWriter,
+    SerializedJointStateReader,
     SerializedJointStateWriter,
+    TopicReader,
 )
 from conftest import spin_until
 import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 
@@ -138,3 +141,60 @@ def test_serialized_writer_sends_what_a_message_object_sends(ros_context: object
     finally:
         executor.shutdown()
         node.destroy_node()
+
+
+@pytest.mark.parametrize('layout', [(['tip_displacement_m', 'strain', 'applied_voltage_v'], 0, 0),
+                                    (['a/mode1', 'a/mode2'], 2, 2), (['only'], 1, 0),
+                                    (['x'], 0, 0), ([], 0, 0)])
+def test_reader_reads_what_writers_and_objects_serialise(layout: tuple) -> None:
+    """The reader gives the stamp and the values of packed bytes and of the middleware's own
+    serialisation of a message object (whose padding bytes are left as they were)."""
+    names, velocity_count, effort_count = layout
+    reader = SerializedJointStateReader(contracts.MULTI_MODE_MODAL, names, velocity_count,
+                                        effort_count)
+    writer = SerializedJointStateWriter(contracts.MULTI_MODE_MODAL, names, velocity_count,
+                                        effort_count)
+    reference = contracts.MULTI_MODE_MODAL.writer(names)
+    rng = np.random.default_rng(3)
+    for stamp_ns in (0, 1_250_000, 12_345_678_901_234):
+        position = (rng.standard_normal(len(names)) * 1e3).tolist()
+        velocity = rng.standard_normal(velocity_count).tolist()
+        effort = rng.standard_normal(effort_count).tolist()
+        expected = (stamp_ns, tuple(position + velocity + effort))
+        assert reader(writer(stamp_ns, position, velocity=velocity, effort=effort)) == expected
+        data = serialize_message(reference(stamp_ns, position, velocity=velocity,
+                                           effort=effort))
+        assert reader(data[:reader.length]) == expected      # what DDS delivers: no slack
+    packed = writer(5, [1.0] * len(names), velocity=[2.0] * velocity_count,
+                    effort=[3.0] * effort_count)
+    assert reader(packed + b'\0') is None and reader(packed[:-1]) is None
+    assert reader(packed[:1] + b'\0' + packed[2:]) is None           # big-endian kind
+
+
+def test_reader_refuses_other_layouts() -> None:
+    reader = joint_state_reader(contracts.MEASUREMENT)
+    assert reader is not None
+    other = contracts.MEASUREMENT.writer(('tip_displacement_m', 'strain', 'applied_voltage_x'))
+    assert reader(serialize_message(other(7, [1.0, 2.0, 3.0]))[:reader.length]) is None
+    framed = contracts.MEASUREMENT.writer()(7, [1.0, 2.0, 3.0])
+    framed.header.frame_id = 'bench'
+    assert reader(serialize_message(framed)[:reader.length]) is None
+
+
+def test_topic_reader_decodes_as_the_contract() -> None:
+    reader = TopicReader(contracts.MEASUREMENT)
+    assert reader.raw
+    writer = joint_state_writer(contracts.MEASUREMENT)
+    assert reader.decode(writer(9, [1e-3, 2e-6, 1.5])) == (9, (1e-3, 2e-6, 1.5))
+    stamp_ns, values = reader.decode(writer(9, [1e308, 1e308, 1.0]))    # the sum overflows
+    assert stamp_ns == 9 and list(values) == [1e308, 1e308, 1.0]
+    with pytest.raises(contracts.NonFiniteSampleError):
+        reader.decode(writer(9, [1e-3, float('nan'), 1.5]))
+    other = contracts.MEASUREMENT.writer(('a', 'b', 'c'))(9, [1.0, 2.0, 3.0])
+    with pytest.raises(contracts.ContractViolation):
+        reader.decode(serialize_message(other))
+    message = contracts.MEASUREMENT.writer()(11, [1.0, 2.0, 3.0])
+    stamp_ns, values = reader.decode(message)                   # objects pass through
+    assert stamp_ns == 11 and list(values) == [1.0, 2.0, 3.0]
+    assert reader.message(serialize_message(message)) == message
+    assert reader.message(message) is message

@@ -3,6 +3,7 @@ input (NaN, Inf, stamps that go backwards) never enters their state."""
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 from beam_estimation.differentiator_node import DifferentiatorNode, make_differentiator
@@ -18,6 +19,7 @@ from beam_estimation.unknown_dynamics_node import (
 )
 from beam_estimation.unknown_dynamics_node import PARAMETERS as UD_PARAMETERS
 from beam_msgs_py import contracts
+from beam_msgs_py.serialized_writer import joint_state_writer
 from beam_plant.plant_node import PlantNode
 from conftest import spin_until
 import numpy as np
@@ -26,6 +28,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 
 RATE_HZ = 800.0
 SAMPLES = 1200
@@ -296,8 +299,61 @@ def test_measurement_with_other_channels_is_rejected(ros_context: object) -> Non
         msg = contracts.MEASUREMENT.encode(0, [0.0, float('nan'), 0.0])  # strain too
         node.on_measurement(msg)
         assert node.gate.counts['non_finite'] == 3 and node.gate.counts['accepted'] == 0
+        # The same as the bytes the subscription delivers.
+        for index, values in enumerate(([0.0, 0.0], [0.0, float('nan'), 0.0])):
+            msg = contracts.MEASUREMENT.encode(index, [0.0, 0.0, 0.0])
+            msg.position = values
+            node.on_measurement(serialize_message(msg))
+        msg = contracts.MEASUREMENT.encode(0, [0.0, 0.0, 0.0])
+        msg.name = ['tip_displacement_m', 'strain', 'voltage']
+        node.on_measurement(serialize_message(msg))
+        assert node.gate.counts['non_finite'] == 6 and node.gate.counts['accepted'] == 0
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('factory', [DifferentiatorNode, OneModeEstimatorNode,
+                                     UnknownDynamicsEstimatorNode, MultiModeEstimatorNode])
+def test_measurement_bytes_give_what_message_objects_give(ros_context: object,
+                                                          factory: Callable) -> None:
+    """The measurement subscription takes bytes (read by one struct call); fed bytes, packed
+    or as the middleware serialises an object, a node publishes what it publishes for
+    message objects, bad samples included."""
+    outputs: dict[str, list] = {'objects': [], 'packed': [], 'serialised': []}
+    writer = joint_state_writer(contracts.MEASUREMENT)
+    length = len(writer(0, [0.0, 0.0, 0.0]))          # what DDS delivers: no slack
+    t = np.arange(120) / RATE_HZ
+    samples = [[0.01 * math.cos(39.0 * x), 0.0, 5.0 if math.sin(44.0 * x) >= 0 else -5.0]
+               for x in t]
+    samples[40] = [math.nan, 0.0, 5.0]
+    for kind, got in outputs.items():
+        node = factory(context=ros_context, parameter_overrides=[
+            Parameter('sample_rate_hz', value=RATE_HZ)])
+        try:
+            subscription = next(s for s in node.subscriptions
+                                if s.topic_name == contracts.MEASUREMENT.name)
+            assert subscription.raw
+            node.publish_if_finite = (lambda stamp_ns, out, got=got: got.append(
+                (stamp_ns, np.asarray(all_outputs(out), dtype=float).tolist())) or True)
+            for index, values in enumerate(samples):
+                stamp_ns = contracts.sample_stamp_ns(index, RATE_HZ)
+                message = contracts.MEASUREMENT.encode(stamp_ns, [0.0, 0.0, 0.0])
+                message.position = values
+                node.on_measurement(message if kind == 'objects' else (
+                    writer(stamp_ns, values) if kind == 'packed'
+                    else serialize_message(message)[:length]))
+            assert node.gate.counts['non_finite'] == 1
+        finally:
+            node.destroy_node()
+    assert len(outputs['objects']) == len(samples) - 1
+    assert outputs['packed'] == outputs['objects'] == outputs['serialised']
+
+
+def all_outputs(outputs: Any) -> list[float]:
+    """The numbers of a node's outputs (array, list, or tuple of them), flattened."""
+    if isinstance(outputs, (tuple, list)) and outputs and not isinstance(outputs[0], float):
+        return [v for item in outputs for v in np.asarray(item, dtype=float).reshape(-1)]
+    return np.asarray(outputs, dtype=float).reshape(-1).tolist()
 
 
 def test_all_finite_sees_through_an_overflowing_sum() -> None:

@@ -44,7 +44,7 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
-from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer, TopicReader
 from beam_msgs_py.static_executor import check_executor_name, executor_parameter
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -276,9 +276,11 @@ class ControllerNode(Node):
         self._slow_zero_timer = self.create_timer(1.0, self.on_slow_zero)
         self._slow_zero_timer.cancel()
         self._zero_periods_per_second = max(1, int(round(self.sample_rate_hz)))
+        # Measurements as bytes, read by one struct call (a message object costs ~13 us).
+        self._measurements = TopicReader(contracts.MEASUREMENT)
         self.create_subscription(
             contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
-            contracts.MEASUREMENT.qos)
+            contracts.MEASUREMENT.qos, raw=self._measurements.raw)
         # The watchdog can trip at every hiccup of a real-time stream, and an rclpy log call
         # costs 1-7 ms here: its messages go through LogThrottle (~10 us, at most one a
         # second; the diagnostics count every trip). The line below also warms rclpy's own
@@ -317,18 +319,19 @@ class ControllerNode(Node):
 
     # -- data ------------------------------------------------------------------------------
     def on_measurement(self, msg: Any) -> None:
-        """Answer sample k with the law's command, stamped t_k."""
+        """Answer sample k with the law's command, stamped t_k. ``msg`` is a JointState or
+        its serialised bytes (what the subscription delivers)."""
         try:
-            stamp_ns, values = contracts.MEASUREMENT.decode(msg)
+            stamp_ns, values = self._measurements.decode(msg)
         except contracts.NonFiniteSampleError:
             self.counters['non_finite_samples'] += 1
             self._log.warning('non-finite', 'non-finite sample: 0 V')
-            self._answer_invalid(msg)
+            self._answer_invalid(self._measurements.message(msg))
             return
         except contracts.ContractViolation as error:
             self.counters['non_finite_samples'] += 1
             self._log.warning('contract', f'sample rejected: {error}; 0 V')
-            self._answer_invalid(msg)
+            self._answer_invalid(self._measurements.message(msg))
             return
         last = self._last_stamp_ns
         if last is not None and stamp_ns <= last:

@@ -34,11 +34,13 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
+from beam_msgs_py.serialized_writer import joint_state_reader
 from beam_msgs_py.static_executor import check_executor_name, executor_parameter
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 
 from beam_estimation.sample_gate import ACCEPTED, SampleGate
 
@@ -122,6 +124,7 @@ class EstimatorNode(Node, ABC):
         self._values = self.parameter_values()
         self._apply_values()
         self._measurement_names = list(contracts.MEASUREMENT.channel_names)
+        self._read_measurement = joint_state_reader(contracts.MEASUREMENT)
         self._use_measured_input = self.input_source == 'measurement'
         if period_ns is not None:
             self.algorithm = self.make_algorithm(period_ns * 1e-9, self._values)
@@ -147,8 +150,11 @@ class EstimatorNode(Node, ABC):
             return (contracts.best_effort(profile) if self.input_reliability == 'best_effort'
                     else profile)
 
+        # The measurements arrive as bytes, read by one struct call: building the message
+        # object would cost the middleware about 13 us a sample.
         self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
-                                 self.on_measurement, qos(contracts.MEASUREMENT))
+                                 self.on_measurement, qos(contracts.MEASUREMENT),
+                                 raw=self._read_measurement is not None)
         if self.input_source == 'command':
             self.create_subscription(contracts.COMMAND.msg_type, contracts.COMMAND.name,
                                      self.on_command, qos(contracts.COMMAND))
@@ -227,20 +233,35 @@ class EstimatorNode(Node, ABC):
                 held = value
         return held
 
-    def on_measurement(self, msg: Any) -> None:
-        """Admit, bridge gaps, step, publish."""
-        # The common case without the contract's general decode: the channel names and
-        # three finite values (any other message takes the decode, which says what is wrong).
-        stamp = msg.header.stamp
-        position = msg.position
-        if len(position) == 3 and msg.name == self._measurement_names:
-            y, strain, u = position
-            y, u = float(y), float(u)
-            if not math.isfinite(strain):
-                y = math.nan                    # rejected below, by the decode
+    def _common_sample(self, msg: Any) -> tuple[int, float, float] | None:
+        """(stamp_ns, y, u) of a measurement with the contract's channels and three finite
+        values, read without the general decode (bytes by one struct call); None for any
+        other, which the decode then judges and names."""
+        if msg.__class__ is bytes:
+            read = None if self._read_measurement is None else self._read_measurement(msg)
+            if read is None:
+                return None
+            stamp_ns, (y, strain, u) = read
         else:
-            y = u = math.nan
-        if not (math.isfinite(y) and math.isfinite(u)):
+            position = msg.position
+            if not (len(position) == 3 and msg.name == self._measurement_names):
+                return None
+            y, strain, u = position
+            stamp = msg.header.stamp
+            stamp_ns = int(stamp.sec) * contracts.NANOSECONDS_PER_SECOND + int(stamp.nanosec)
+        if math.isfinite(y) and math.isfinite(strain) and math.isfinite(u):
+            return stamp_ns, float(y), float(u)
+        return None
+
+    def on_measurement(self, msg: Any) -> None:
+        """Admit, bridge gaps, step, publish. ``msg`` is a JointState or its serialised
+        bytes (what the subscription delivers)."""
+        sample = self._common_sample(msg)
+        if sample is not None:
+            stamp_ns, y, u = sample
+        else:
+            if msg.__class__ is bytes:
+                msg = deserialize_message(msg, contracts.MEASUREMENT.msg_type)
             try:
                 stamp_ns, values = contracts.MEASUREMENT.decode(msg)
                 if values.size != 3:
@@ -256,8 +277,6 @@ class EstimatorNode(Node, ABC):
                 self._log.warning('contract', f'sample rejected: {error}')
                 return
             y, u = float(values[0]), float(values[2])
-        else:
-            stamp_ns = int(stamp.sec) * contracts.NANOSECONDS_PER_SECOND + int(stamp.nanosec)
         if not self._use_measured_input:
             u = self._input_before(stamp_ns)
         admission = self.gate.admit(stamp_ns, (y, u))

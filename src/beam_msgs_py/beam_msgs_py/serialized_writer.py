@@ -292,3 +292,147 @@ def bytes_publisher(publisher: Any, writer: Any) -> Callable[[Any], None]:
     if isinstance(writer, SerializedJointStateWriter) and callable(raw):
         return raw
     return publisher.publish
+
+
+def _cdr_reading_format(frame_id: str, names: Sequence[str], counts: Sequence[int],
+                        order: str) -> tuple[str, list[object], list[int], list[int]]:
+    """The struct format of a whole JointState of this layout in XCDR1 (as
+    :func:`_cdr_layout` lays it out; padding skipped), with what it unpacks to: the constant
+    fields (None where the stamp and the values stand), and the indices of the stamp (sec,
+    nanosec) and of the doubles in the unpacked tuple."""
+    parts = [order, '2s2x']                   # encapsulation kind; the options are ignored
+    constants: list[object] = [b'\0\1' if order == '<' else b'\0\0']
+    position = 0
+
+    def align(size: int) -> None:
+        nonlocal position
+        pad = -position % size
+        if pad:
+            parts.append(f'{pad}x')
+        position += pad
+
+    parts.append('iI')
+    constants += [None, None]
+    stamp = [1, 2]
+    position += 8
+    for text in [frame_id, None, *names]:
+        align(4)
+        if text is None:                      # the names count
+            parts.append('I')
+            constants.append(len(names))
+            position += 4
+            continue
+        encoded = text.encode() + b'\0'
+        parts.append(f'I{len(encoded)}s')
+        constants += [len(encoded), encoded]
+        position += 4 + len(encoded)
+    values: list[int] = []
+    for count in counts:
+        align(4)
+        parts.append('I')
+        constants.append(count)
+        position += 4
+        if count:
+            align(8)
+            parts.append(f'{count}d')
+            values += range(len(constants), len(constants) + count)
+            constants += [None] * count
+            position += 8 * count
+    return ''.join(parts), constants, stamp, values
+
+
+class SerializedJointStateReader:
+    """Reads the stamp and the values of JointState bytes of one fixed layout with one
+    ``struct`` call, without building a message object (the middleware's conversion to a
+    Python JointState costs about 13 us for a three-channel measurement).
+
+    ``reader(data)`` returns ``(stamp_ns, values)`` (values: the position, velocity and
+    effort numbers in order, a tuple of floats), or None when the bytes are not a message of
+    this layout (another length, encapsulation, frame id, names or counts): then deserialise
+    them and take the general path. Padding bytes are not read (a serialiser leaves them as
+    they were), and neither are the encapsulation options.
+
+    Raises
+    ------
+    LayoutError
+        The middleware's serialisation of a probe message does not read back as it should.
+    """
+
+    def __init__(self, topic: contracts.TopicContract, names: Sequence[str],
+                 velocity_count: int = 0, effort_count: int = 0) -> None:
+        self.topic = topic.name
+        self.names = tuple(names)
+        self.counts = (len(self.names), int(velocity_count), int(effort_count))
+        probe = contracts.JointStateWriter(topic.name, self.names)
+        values = [_probe_value(i) for i in range(sum(self.counts))]
+        n, v, _ = self.counts
+        stamp_ns = contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC
+        message = probe(stamp_ns, values[:n], velocity=values[n:n + v], effort=values[n + v:])
+        data = serialize_message(message)
+        order = '<' if len(data) > 1 and data[1] == 1 else '>'
+        layout, constants, stamp, numbers = _cdr_reading_format(
+            message.header.frame_id, self.names, self.counts, order)
+        self._struct = struct.Struct(layout)
+        self.length = self._struct.size
+        self._unpack = self._struct.unpack_from
+        fixed = [i for i, value in enumerate(constants) if value is not None]
+        self._fixed = itemgetter(*fixed)
+        self._expected = tuple(constants[i] for i in fixed)
+        self._stamp = itemgetter(*stamp)
+        self._numbers = itemgetter(*numbers) if len(numbers) > 1 else (
+            (lambda row, i=numbers[0]: (row[i],)) if numbers else (lambda row: ()))
+        if self(data[:self.length]) != (stamp_ns, tuple(values)):
+            raise LayoutError(f'{self.topic}: the serialised probe does not read back')
+
+    def __call__(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
+        """(stamp_ns, values) of ``data``, or None if it is not a message of this layout."""
+        if len(data) != self.length:
+            return None
+        row = self._unpack(data)
+        if self._fixed(row) != self._expected:
+            return None
+        sec, nanosec = self._stamp(row)
+        return sec * contracts.NANOSECONDS_PER_SECOND + nanosec, self._numbers(row)
+
+
+def joint_state_reader(topic: contracts.TopicContract, names: Sequence[str] | None = None,
+                       velocity_count: int = 0, effort_count: int = 0
+                       ) -> SerializedJointStateReader | None:
+    """A :class:`SerializedJointStateReader` for this layout (the contract's channels by
+    default), or None if the middleware's serialisation does not allow one (then subscribe
+    to message objects)."""
+    if names is None:
+        names = topic.channel_names
+    try:
+        return SerializedJointStateReader(topic, names, velocity_count, effort_count)
+    except LayoutError:
+        return None
+
+
+class TopicReader:
+    """``contract.decode`` for a fixed-layout JointState topic whose subscription delivers
+    bytes (``raw``): a message of the contract's layout with finite values is read by one
+    struct call (:class:`SerializedJointStateReader`), anything else is deserialised and
+    decoded by the contract, with its errors. Subscribe with ``raw=reader.raw``."""
+
+    def __init__(self, topic: contracts.TopicContract) -> None:
+        self.contract = topic
+        self._read = joint_state_reader(topic)
+        self.raw = self._read is not None
+
+    def message(self, msg: Any) -> Any:
+        """The message object of ``msg`` (deserialised if it is bytes)."""
+        if msg.__class__ is bytes:
+            return deserialize_message(msg, self.contract.msg_type)
+        return msg
+
+    def decode(self, msg: Any) -> tuple[int, Sequence[float]]:
+        """(stamp_ns, values) of a message or its bytes; raises as ``contract.decode``."""
+        if msg.__class__ is bytes:
+            read = None if self._read is None else self._read(msg)
+            if read is not None:
+                values = read[1]
+                if -math.inf < sum(values) < math.inf or all(map(math.isfinite, values)):
+                    return read
+            msg = deserialize_message(msg, self.contract.msg_type)
+        return self.contract.decode(msg)

@@ -35,7 +35,7 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
-from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer, TopicReader
 from beam_msgs_py.static_executor import (
     check_executor_name,
     executor_parameter,
@@ -230,9 +230,11 @@ class PlantNode(Node):
         self._pub_diag = self.create_publisher(
             contracts.PLANT_DIAGNOSTICS.msg_type, contracts.PLANT_DIAGNOSTICS.name,
             contracts.PLANT_DIAGNOSTICS.qos)
+        # Commands as bytes, read by one struct call (a message object costs several us).
+        self._commands = TopicReader(contracts.COMMAND)
         self._sub_command = self.create_subscription(
             contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
-            contracts.COMMAND.qos)
+            contracts.COMMAND.qos, raw=self._commands.raw)
         self._wait_topics = [name.strip() for name in str(
             self.get_parameter('lockstep_wait_topics').value).split(',') if name.strip()]
         self._answered_ns = {name: -1 for name in self._wait_topics}
@@ -364,10 +366,11 @@ class PlantNode(Node):
                     self.config.sample_period_s, self.on_realtime_tick, clock=self._steady)
 
     def on_command(self, msg: Any) -> None:
-        """Store (realtime) or apply (lockstep) a command."""
+        """Store (realtime) or apply (lockstep) a command (a JointState or its serialised
+        bytes, which the subscription delivers)."""
         arrived_ns = time.monotonic_ns()
         try:
-            stamp_ns, values = contracts.COMMAND.decode(msg)
+            stamp_ns, values = self._commands.decode(msg)
         except ValueError as error:
             self.counters['rejected_commands'] += 1
             self._log.warning('invalid command', f'command rejected, last one held: {error}')
