@@ -8,8 +8,10 @@ measurements are the bytes the subscription delivers (as the plant packs them); 
 (about 13 us more per sample, in the executor, not counted there). The
 target is <= 50 us per sample for each node, so that all of them fit in the 1250 us of an
 800 Hz loop. The multi-mode laws are also timed with ``modal_every_n_samples`` = 4 (the
-extraction at every fourth sample). ``--repeats N`` builds each node N times and prints the
-median. Prints only.
+extraction at every fourth sample). ``--repeats N`` builds each node N times (alternating
+bytes and objects) and prints the best and the median pass: the best is the cost of the code,
+the median what this virtual machine gave (it has slow phases of seconds, in which the same
+pass takes up to 1.5x as long). Prints only.
 """
 
 from __future__ import annotations
@@ -78,17 +80,19 @@ def packed(msgs: list[object]) -> list[bytes]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--repeats', type=int, default=1,
-                        help='passes over the messages, each with a new node; the median is '
-                             'printed (default 1)')
+    parser.add_argument('--repeats', type=int, default=5,
+                        help='passes over the messages, each with a new node; the best and the '
+                             'median are printed (default 5)')
     args = parser.parse_args(argv)
     objects = messages()
     inputs = {'bytes': packed(objects), 'objects': objects}
     context = Context()
     rclpy.init(context=context)
     print(f'Estimator node callbacks, {SAMPLES} samples each (target <= 50 us/sample)'
-          + (f', median of {args.repeats} passes' if args.repeats > 1 else ''))
-    print(f'{"node":<38} {"us/sample":>10} {"objects":>10} {"published":>10}')
+          + f', best and median of {max(1, args.repeats)} passes; "objects": best pass fed '
+          'message objects')
+    print(f'{"node":<38} {"best":>8} {"median":>8} {"objects":>8} {"published":>10}')
+    print(f'{"":<38} {"[us/sample]":>26}')
     try:
         for name, factory, params in node_factories():
             costs: dict[str, list[float]] = {kind: [] for kind in inputs}
@@ -103,9 +107,9 @@ def main(argv: list[str] | None = None) -> int:
                     costs[kind].append((time.perf_counter() - start) / SAMPLES)
                     published.append(node.counters['published'])
                     node.destroy_node()
-            cost, cost_objects = (statistics.median(costs[kind]) for kind in inputs)
-            print(f'{name:<38} {cost * 1e6:>10.1f} {cost_objects * 1e6:>10.1f} '
-                  f'{min(published):>10}')
+            best, median = min(costs['bytes']), statistics.median(costs['bytes'])
+            print(f'{name:<38} {best * 1e6:>8.1f} {median * 1e6:>8.1f} '
+                  f'{min(costs["objects"]) * 1e6:>8.1f} {min(published):>10}')
     finally:
         rclpy.try_shutdown(context=context)
     return 0
