@@ -24,6 +24,7 @@ from beam_msgs_py import contracts
 from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
+from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer, TopicReader
 from rclpy.node import Node
 
 from beam_control.actuator import ActuatorGuard, ActuatorLimits
@@ -92,18 +93,23 @@ class ExcitationNode(Node):
         self._log = LogThrottle(self.get_logger(), 5.0)
         self._pub = self.create_publisher(
             contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
-        self._write = contracts.COMMAND.writer()
+        # Bytes in and out, as the controller (beam_msgs_py.serialized_writer).
+        self._write = joint_state_writer(contracts.COMMAND)
+        self._send = bytes_publisher(self._pub, self._write)
+        self._measurements = TopicReader(contracts.MEASUREMENT)
+        self._commands = TopicReader(contracts.CONTROLLER_COMMAND)
         self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
-                                 self.on_measurement, contracts.MEASUREMENT.qos)
+                                 self.on_measurement, contracts.MEASUREMENT.qos,
+                                 raw=self._measurements.raw)
         if self.mode == 'add':
             self.create_subscription(
                 contracts.CONTROLLER_COMMAND.msg_type, contracts.CONTROLLER_COMMAND.name,
-                self.on_controller, contracts.CONTROLLER_COMMAND.qos)
+                self.on_controller, contracts.CONTROLLER_COMMAND.qos, raw=self._commands.raw)
 
     def on_measurement(self, msg: Any) -> None:
         """replace: answer sample k now; add: nothing to do until the controller answers."""
         try:
-            stamp_ns, _ = contracts.MEASUREMENT.decode(msg)
+            stamp_ns, _ = self._measurements.decode(msg)
         except ValueError:
             self.rejected += 1
             return
@@ -113,7 +119,7 @@ class ExcitationNode(Node):
     def on_controller(self, msg: Any) -> None:
         """add: controller command for sample k, plus u(t_k)."""
         try:
-            stamp_ns, values = contracts.CONTROLLER_COMMAND.decode(msg)
+            stamp_ns, values = self._commands.decode(msg)
         except ValueError:
             self.rejected += 1
             return
@@ -125,7 +131,7 @@ class ExcitationNode(Node):
             self.clipped += 1
             self._log.warning('clipped', f'command clipped to the actuator limits '
                               f'({self.clipped} so far)')
-        self._pub.publish(self._write(stamp_ns, [value]))
+        self._send(self._write(stamp_ns, [value]))
         self.published += 1
 
 
