@@ -4,8 +4,8 @@ Each node is built in-process and its ``on_measurement`` callback is called dire
 prepared measurements of a 7 Hz square-wave run of the one-mode plant, so the figure is the
 whole callback: decode, admission, the algorithm, encode and publish (no subscriber). The
 measurements are the bytes the subscription delivers (as the plant packs them); the column
-"objects" feeds message objects instead, as rclpy would after deserialising them itself
-(about 13 us more per sample, in the executor, not counted there). The
+"objects" feeds message objects instead (the general decode; rclpy would have spent about
+13 us more per sample deserialising them, in the executor, not counted here). The
 target is <= 50 us per sample for each node, so that all of them fit in the 1250 us of an
 800 Hz loop. The multi-mode laws are also timed with ``modal_every_n_samples`` = 4 (the
 extraction at every fourth sample). ``--repeats N`` builds each node N times (alternating

@@ -12,8 +12,10 @@ second). The input u of sample k is the voltage held over [t_(k-1), t_k): by def
 ``applied_voltage_v`` channel of the measurement (the monitored amplifier output on the
 bench); with ``input_source = command`` it is the last command stamped before t_k.
 
-The per-sample path is kept short: a measurement with the contract's channels and finite
-values is read without the general decode, the gate's usual verdict is a shared constant,
+The per-sample path is kept short: measurements arrive as bytes, and one of the contract's
+layout with finite values is read by one struct call
+(:class:`~beam_msgs_py.serialized_writer.TopicReader`; anything else takes the contract's
+general decode), the gate's usual verdict is a shared constant,
 and the outputs go out as serialised messages packed per sample
 (:mod:`beam_msgs_py.serialized_writer`), which subscribers receive exactly as the
 message objects; :meth:`EstimatorNode.publish_if_finite` lets a node check and publish
@@ -34,13 +36,12 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
-from beam_msgs_py.serialized_writer import joint_state_reader
+from beam_msgs_py.serialized_writer import TopicReader
 from beam_msgs_py.static_executor import check_executor_name, executor_parameter
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
 
 from beam_estimation.sample_gate import ACCEPTED, SampleGate
 
@@ -123,8 +124,7 @@ class EstimatorNode(Node, ABC):
         self._samples_since_diag = 0
         self._values = self.parameter_values()
         self._apply_values()
-        self._measurement_names = list(contracts.MEASUREMENT.channel_names)
-        self._read_measurement = joint_state_reader(contracts.MEASUREMENT)
+        self._measurements = TopicReader(contracts.MEASUREMENT)
         self._use_measured_input = self.input_source == 'measurement'
         if period_ns is not None:
             self.algorithm = self.make_algorithm(period_ns * 1e-9, self._values)
@@ -154,7 +154,7 @@ class EstimatorNode(Node, ABC):
         # object would cost the middleware about 13 us a sample.
         self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
                                  self.on_measurement, qos(contracts.MEASUREMENT),
-                                 raw=self._read_measurement is not None)
+                                 raw=self._measurements.raw)
         if self.input_source == 'command':
             self.create_subscription(contracts.COMMAND.msg_type, contracts.COMMAND.name,
                                      self.on_command, qos(contracts.COMMAND))
@@ -233,50 +233,26 @@ class EstimatorNode(Node, ABC):
                 held = value
         return held
 
-    def _common_sample(self, msg: Any) -> tuple[int, float, float] | None:
-        """(stamp_ns, y, u) of a measurement with the contract's channels and three finite
-        values, read without the general decode (bytes by one struct call); None for any
-        other, which the decode then judges and names."""
-        if msg.__class__ is bytes:
-            read = None if self._read_measurement is None else self._read_measurement(msg)
-            if read is None:
-                return None
-            stamp_ns, (y, strain, u) = read
-        else:
-            position = msg.position
-            if not (len(position) == 3 and msg.name == self._measurement_names):
-                return None
-            y, strain, u = position
-            stamp = msg.header.stamp
-            stamp_ns = int(stamp.sec) * contracts.NANOSECONDS_PER_SECOND + int(stamp.nanosec)
-        if math.isfinite(y) and math.isfinite(strain) and math.isfinite(u):
-            return stamp_ns, float(y), float(u)
-        return None
-
     def on_measurement(self, msg: Any) -> None:
         """Admit, bridge gaps, step, publish. ``msg`` is a JointState or its serialised
-        bytes (what the subscription delivers)."""
-        sample = self._common_sample(msg)
-        if sample is not None:
-            stamp_ns, y, u = sample
-        else:
-            if msg.__class__ is bytes:
-                msg = deserialize_message(msg, contracts.MEASUREMENT.msg_type)
-            try:
-                stamp_ns, values = contracts.MEASUREMENT.decode(msg)
-                if values.size != 3:
-                    raise contracts.ContractViolation(
-                        f'{contracts.MEASUREMENT.name}: {values.size} values for 3 channels')
-            except contracts.NonFiniteSampleError:
-                self.gate.counts['non_finite'] += 1
-                self._log.warning('non-finite', 'non-finite sample rejected')
-                self._diagnose_soon()
-                return
-            except contracts.ContractViolation as error:
-                self.gate.counts['non_finite'] += 1
-                self._log.warning('contract', f'sample rejected: {error}')
-                return
-            y, u = float(values[0]), float(values[2])
+        bytes (what the subscription delivers: a sample of the contract's layout with finite
+        values is read by one struct call, anything else is decoded and judged by the
+        contract)."""
+        try:
+            stamp_ns, values = self._measurements.decode(msg)
+            if len(values) != 3:
+                raise contracts.ContractViolation(
+                    f'{contracts.MEASUREMENT.name}: {len(values)} values for 3 channels')
+        except contracts.NonFiniteSampleError:
+            self.gate.counts['non_finite'] += 1
+            self._log.warning('non-finite', 'non-finite sample rejected')
+            self._diagnose_soon()
+            return
+        except contracts.ContractViolation as error:
+            self.gate.counts['non_finite'] += 1
+            self._log.warning('contract', f'sample rejected: {error}')
+            return
+        y, u = float(values[0]), float(values[2])
         if not self._use_measured_input:
             u = self._input_before(stamp_ns)
         admission = self.gate.admit(stamp_ns, (y, u))
