@@ -36,6 +36,7 @@ from beam_msgs_py import contracts
 
 _PROBE_SEC = 0x3A5C7E91
 _PROBE_NANOSEC = 0x2B4D6F13        # < 1e9
+_PROBE_STAMP_NS = contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC
 
 
 def _cdr_layout(frame_id: str, names: Sequence[str], counts: Sequence[int]
@@ -87,7 +88,31 @@ def _checked_columns(topic: str, counts: Sequence[int], columns: Sequence[Sequen
     return picked
 
 
-class SerializedJointStateWriter:
+class _Layout:
+    """One JointState layout (names, the lengths of position, velocity and effort) and the
+    middleware's serialisation of a probe message of it, which writers and readers are built
+    from and checked against."""
+
+    def __init__(self, topic: contracts.TopicContract, names: Sequence[str],
+                 velocity_count: int = 0, effort_count: int = 0) -> None:
+        self.topic = topic.name
+        self.names = tuple(names)
+        self.counts = (len(self.names), int(velocity_count), int(effort_count))
+        self._probe_values = [_probe_value(i) for i in range(sum(self.counts))]
+        runs = self._split(self._probe_values)
+        self._probe_message = contracts.JointStateWriter(topic.name, self.names)(
+            _PROBE_STAMP_NS, runs[0], velocity=runs[1], effort=runs[2])
+        self._probe_data = data = serialize_message(self._probe_message)
+        if len(data) < 4 or data[1] not in (0, 1):
+            raise LayoutError(f'{self.topic}: unknown CDR encapsulation {data[:4].hex()}')
+        self._order = '<' if data[1] == 1 else '>'
+
+    def _split(self, values: Sequence[float]) -> list[list[float]]:
+        n, v, _ = self.counts
+        return [list(values[:n]), list(values[n:n + v]), list(values[n + v:])]
+
+
+class SerializedJointStateWriter(_Layout):
     """One JointState layout, serialised once; each call writes a sample into the bytes.
 
     Parameters
@@ -108,18 +133,10 @@ class SerializedJointStateWriter:
 
     def __init__(self, topic: contracts.TopicContract, names: Sequence[str],
                  velocity_count: int = 0, effort_count: int = 0) -> None:
-        self.topic = topic.name
-        self.names = tuple(names)
-        self.counts = (len(self.names), int(velocity_count), int(effort_count))
-        probe = contracts.JointStateWriter(topic.name, self.names)
-        values = [_probe_value(i) for i in range(sum(self.counts))]
-        runs = self._split(values)
-        message = probe(contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC,
-                        runs[0], velocity=runs[1], effort=runs[2])
-        data = serialize_message(message)
-        if len(data) < 4 or data[1] not in (0, 1):
-            raise LayoutError(f'{self.topic}: unknown CDR encapsulation {data[:4].hex()}')
-        order = '<' if data[1] == 1 else '>'
+        super().__init__(topic, names, velocity_count, effort_count)
+        values, runs, message, data = (self._probe_values, self._split(self._probe_values),
+                                       self._probe_message, self._probe_data)
+        order = self._order
         self._stamp = struct.Struct(order + 'iI')
         self._stamp_offset = self._find(data, self._stamp.pack(_PROBE_SEC, _PROBE_NANOSEC))
         offsets = [self._find(data, struct.pack(order + 'd', v)) for v in values]
@@ -145,8 +162,7 @@ class SerializedJointStateWriter:
             f'{len(piece)}s{count}d' for piece, count in zip(self._pieces, self.counts))
             + f'{len(self._pieces[-1])}s').pack
         self._fields: list[Sequence[float]] = [[0.0] * count for count in self.counts]
-        stamp_ns = contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC
-        if self(stamp_ns, runs[0], velocity=runs[1], effort=runs[2]) != data[:self._length]:
+        if self(_PROBE_STAMP_NS, runs[0], velocity=runs[1], effort=runs[2]) != data[:self._length]:
             raise LayoutError(f'{self.topic}: packing the probe does not give its bytes')
         self._check(values)
 
@@ -156,10 +172,6 @@ class SerializedJointStateWriter:
         if where < 0 or data.find(pattern, where + 1) >= 0:
             raise LayoutError('a probe value is not found exactly once in the serialised bytes')
         return where
-
-    def _split(self, values: Sequence[float]) -> list[list[float]]:
-        n, v, _ = self.counts
-        return [list(values[:n]), list(values[n:n + v]), list(values[n + v:])]
 
     def _check(self, values: list[float]) -> None:
         """Packed bytes of other values deserialise to the message an object gives (byte
@@ -341,7 +353,7 @@ def _cdr_reading_format(frame_id: str, names: Sequence[str], counts: Sequence[in
     return ''.join(parts), constants, stamp, values
 
 
-class SerializedJointStateReader:
+class SerializedJointStateReader(_Layout):
     """Reads the stamp and the values of JointState bytes of one fixed layout with one
     ``struct`` call, without building a message object (the middleware's conversion to a
     Python JointState costs about 13 us for a three-channel measurement).
@@ -360,18 +372,9 @@ class SerializedJointStateReader:
 
     def __init__(self, topic: contracts.TopicContract, names: Sequence[str],
                  velocity_count: int = 0, effort_count: int = 0) -> None:
-        self.topic = topic.name
-        self.names = tuple(names)
-        self.counts = (len(self.names), int(velocity_count), int(effort_count))
-        probe = contracts.JointStateWriter(topic.name, self.names)
-        values = [_probe_value(i) for i in range(sum(self.counts))]
-        n, v, _ = self.counts
-        stamp_ns = contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC
-        message = probe(stamp_ns, values[:n], velocity=values[n:n + v], effort=values[n + v:])
-        data = serialize_message(message)
-        order = '<' if len(data) > 1 and data[1] == 1 else '>'
+        super().__init__(topic, names, velocity_count, effort_count)
         layout, constants, stamp, numbers = _cdr_reading_format(
-            message.header.frame_id, self.names, self.counts, order)
+            self._probe_message.header.frame_id, self.names, self.counts, self._order)
         self._struct = struct.Struct(layout)
         self.length = self._struct.size
         self._unpack = self._struct.unpack_from
@@ -381,7 +384,8 @@ class SerializedJointStateReader:
         self._stamp = itemgetter(*stamp)
         self._numbers = itemgetter(*numbers) if len(numbers) > 1 else (
             (lambda row, i=numbers[0]: (row[i],)) if numbers else (lambda row: ()))
-        if self(data[:self.length]) != (stamp_ns, tuple(values)):
+        if self(self._probe_data[:self.length]) != (_PROBE_STAMP_NS,
+                                                      tuple(self._probe_values)):
             raise LayoutError(f'{self.topic}: the serialised probe does not read back')
 
     def __call__(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
