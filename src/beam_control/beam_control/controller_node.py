@@ -426,7 +426,7 @@ class ControllerNode(Node):
     def _publish_zero(self, periods: int) -> None:
         self._watchdog_stamp_ns += periods * self.period_ns
         self._publish_command(self._write_command(self._watchdog_stamp_ns,
-                                                      (self.safe_command_v,)))
+                                                  (self.safe_command_v,)))
         self.counters['watchdog_commands'] += 1
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:

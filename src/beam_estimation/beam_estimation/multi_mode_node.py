@@ -144,9 +144,9 @@ class MultiModeEstimatorNode(EstimatorNode):
         """See :func:`make_multi_mode`."""
         return make_multi_mode(sample_period_s, values)
 
-    def _make_layout(self) -> tuple[Any, Any, int, Any, Any]:
-        """Packers of both topics from a row of the outputs: Theta/excitation, and
-        omega/zeta/b_bar, with the row length and the publishers' functions."""
+    def _make_layout(self) -> tuple[Any, Any, Any, Any]:
+        """Packers of both topics from a row of the outputs (Theta/excitation, and
+        omega/zeta/b_bar), and the publishers' functions."""
         n = int(self._values['n_modes'])
         param_cols, param_names, omega, zeta, gain, modal_names = [], [], [], [], [], []
         offset = 0
@@ -166,7 +166,7 @@ class MultiModeEstimatorNode(EstimatorNode):
         write_modal = joint_state_writer(contracts.MULTI_MODE_MODAL, modal_names, len(zeta),
                                          len(gain))
         return (write_params.taker((param_cols, [], []), offset),
-                write_modal.taker((omega, zeta, gain), offset), offset,
+                write_modal.taker((omega, zeta, gain), offset),
                 bytes_publisher(self._pub_params, write_params),
                 bytes_publisher(self._pub_modal, write_modal))
 
@@ -182,9 +182,9 @@ class MultiModeEstimatorNode(EstimatorNode):
         if not (-math.inf < total < math.inf or all(map(math.isfinite, row))):
             return False
         layout = self._layout
-        if layout is None or layout[2] != len(row):
+        if layout is None:                  # the layout is fixed (method, n_modes read-only)
             layout = self._layout = self._make_layout()
-        take_params, take_modal, _, publish_params, publish_modal = layout
+        take_params, take_modal, publish_params, publish_modal = layout
         publish_params(take_params(stamp_ns, row))
         publish_modal(take_modal(stamp_ns, row))
         return True
