@@ -6,6 +6,7 @@ from __future__ import annotations
 from beam_msgs_py import contracts
 from beam_msgs_py.serialized_writer import (
     bytes_publisher,
+    ClockWriter,
     joint_state_reader,
     joint_state_writer,
     MessageJointStateWriter,
@@ -19,6 +20,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 
@@ -198,3 +200,11 @@ def test_topic_reader_decodes_as_the_contract() -> None:
     assert stamp_ns == 11 and list(values) == [1.0, 2.0, 3.0]
     assert reader.message(serialize_message(message)) == message
     assert reader.message(message) is message
+
+
+def test_clock_writer_gives_the_serialised_clock() -> None:
+    write = ClockWriter()
+    assert write.returns_bytes
+    for stamp_ns in (0, 1_250_000, 1_999_999_999, 12_345_678_901_234):
+        assert write(stamp_ns) == serialize_message(contracts.clock_message(stamp_ns))
+        assert deserialize_message(write(stamp_ns), Clock) == contracts.clock_message(stamp_ns)

@@ -131,6 +131,9 @@ class SerializedJointStateWriter(_Layout):
         message objects instead; :func:`joint_state_writer` does).
     """
 
+    returns_bytes = True
+    """What a call returns: serialised bytes (for :func:`bytes_publisher`)."""
+
     def __init__(self, topic: contracts.TopicContract, names: Sequence[str],
                  velocity_count: int = 0, effort_count: int = 0) -> None:
         super().__init__(topic, names, velocity_count, effort_count)
@@ -241,6 +244,8 @@ class SerializedJointStateWriter(_Layout):
 class MessageJointStateWriter:
     """:class:`SerializedJointStateWriter`'s interface on a reused message object."""
 
+    returns_bytes = False
+
     def __init__(self, topic: contracts.TopicContract, names: Sequence[str],
                  velocity_count: int = 0, effort_count: int = 0) -> None:
         self._write = topic.writer(names)
@@ -301,7 +306,7 @@ def bytes_publisher(publisher: Any, writer: Any) -> Callable[[Any], None]:
     alive (a destroyed handle raises instead of publishing).
     """
     raw = getattr(getattr(publisher, 'handle', None), 'publish_raw', None)
-    if isinstance(writer, SerializedJointStateWriter) and callable(raw):
+    if getattr(writer, 'returns_bytes', False) and callable(raw):
         return raw
     return publisher.publish
 
@@ -440,3 +445,21 @@ class TopicReader:
                     return read
             msg = deserialize_message(msg, self.contract.msg_type)
         return self.contract.decode(msg)
+
+
+class ClockWriter:
+    """rosgraph_msgs/Clock of a stamp: its 12 serialised bytes packed by one struct call
+    (1 us with the publish, 6.4 us as a message object), or the message object where the
+    middleware's serialisation of a probe is not the XCDR1 one packed here."""
+
+    def __init__(self) -> None:
+        self._pack = struct.Struct('<4siI').pack
+        probe = self._pack(b'\0\1\0\0', _PROBE_SEC, _PROBE_NANOSEC)
+        self.returns_bytes = serialize_message(contracts.clock_message(_PROBE_STAMP_NS)) == probe
+
+    def __call__(self, stamp_ns: int) -> Any:
+        """The clock message of ``stamp_ns`` [ns] (bytes where ``returns_bytes``)."""
+        if not self.returns_bytes:
+            return contracts.clock_message(stamp_ns)
+        sec, nanosec = divmod(int(stamp_ns), contracts.NANOSECONDS_PER_SECOND)
+        return self._pack(b'\0\1\0\0', sec, nanosec)

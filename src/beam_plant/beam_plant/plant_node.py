@@ -35,7 +35,12 @@ from beam_msgs_py.params import (
     ParameterSpecs,
     text_descriptor,
 )
-from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer, TopicReader
+from beam_msgs_py.serialized_writer import (
+    bytes_publisher,
+    ClockWriter,
+    joint_state_writer,
+    TopicReader,
+)
 from beam_msgs_py.static_executor import (
     check_executor_name,
     executor_parameter,
@@ -255,6 +260,8 @@ class PlantNode(Node):
                                                           self._write_measurement)
         self._publish_output = bytes_publisher(self._pub_output, self._write_output)
         self._publish_state = bytes_publisher(self._pub_state, self._write_state)
+        self._write_clock = ClockWriter()
+        self._publish_clock = bytes_publisher(self._pub_clock, self._write_clock)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._publish_modal_parameters()
         if self.mode == 'lockstep':
@@ -501,7 +508,7 @@ class PlantNode(Node):
             # Realtime: the sample is due now, and its reply is only taken at the next spin,
             # so the measurement goes out first; the other topics cost the controller nothing.
             self._publish_measurement(sample)
-        self._pub_clock.publish(contracts.clock_message(stamp))
+        self._publish_clock(self._write_clock(stamp))
         self._publish_output(self._write_output(stamp, sample.true))
         rows = sim.simulator.state_rows(self._truth_rows)
         count = len(self._truth_names)
