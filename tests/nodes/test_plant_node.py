@@ -41,6 +41,10 @@ class LoopCloser(Node):
                                  self.on_state, contracts.TRUE_STATE.qos)
         self.create_subscription(contracts.TRUE_MODAL.msg_type, contracts.TRUE_MODAL.name,
                                  self.modal.append, contracts.TRUE_MODAL.qos)
+        self.clock: list[int] = []
+        self.create_subscription(contracts.CLOCK.msg_type, contracts.CLOCK.name,
+                                 lambda msg: self.clock.append(contracts.stamp_to_ns(msg.clock)),
+                                 contracts.CLOCK.qos)
 
     def on_measurement(self, msg: object) -> None:
         stamp, values = contracts.MEASUREMENT.decode(msg)
@@ -88,7 +92,8 @@ def test_lockstep_node_equals_direct_model(ros_context: object, overrides: dict)
     executor.add_node(controller)
     try:
         assert spin_until(executor, lambda: plant.done and min(
-            len(controller.states), len(controller.true), len(controller.measured)) >= samples,
+            len(controller.states), len(controller.true), len(controller.measured),
+            len(controller.clock)) >= samples,
             timeout_s=60.0), f'only {len(controller.measured)} samples arrived'
     finally:
         executor.shutdown()
@@ -101,6 +106,7 @@ def test_lockstep_node_equals_direct_model(ros_context: object, overrides: dict)
     assert stamps.size == samples
     assert_allclose(stamps, [contracts.sample_stamp_ns(k, 800.0) for k in range(samples)],
                     rtol=0, atol=0)
+    assert controller.clock == stamps.tolist()          # /clock: each sample time, in order
     measured = np.array([v for _, v in controller.measured])
     true = np.array([v for _, v in controller.true])
     print(f'\n{plant.model.name}: max |node - direct| measured '
