@@ -1,4 +1,5 @@
-"""JointState outputs packed into their serialised bytes, for publishing at a high rate.
+"""Serialised JointState (and Clock) messages packed and read by one ``struct`` call each, for
+publishing and taking them at the sample rate.
 
 Publishing a ``sensor_msgs/JointState`` object costs rclpy a conversion to C and a
 serialisation on every call: 6-8 us for an estimator's outputs (most of it for the channel
@@ -17,7 +18,13 @@ other values deserialises to the message an object gives, and :func:`joint_state
 back to the message object (:class:`beam_msgs_py.contracts.JointStateWriter`) if that does not
 hold. :meth:`SerializedJointStateWriter.taker` picks a message's numbers from a list of a
 node's outputs by one ``itemgetter``; :func:`bytes_publisher` hands the bytes to the
-publisher's middleware handle.
+publisher's middleware handle; :class:`ClockWriter` packs /clock.
+
+The other way, :class:`SerializedJointStateReader` reads the stamp and the values of the bytes
+a raw subscription delivers (about 1 us; rclpy's conversion to a message object costs about
+13 us for a measurement), and :class:`TopicReader` is a contract's ``decode`` on bytes: the
+contract's layout with finite values by the reader, anything else deserialised and decoded by
+the contract, with its errors.
 """
 
 from __future__ import annotations
