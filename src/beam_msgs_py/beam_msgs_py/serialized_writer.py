@@ -147,18 +147,18 @@ class SerializedJointStateWriter(_Layout):
         values, runs, message, data = (self._probe_values, self._split(self._probe_values),
                                        self._probe_message, self._probe_data)
         order = self._order
-        self._stamp = struct.Struct(order + 'iI')
-        self._stamp_offset = self._find(data, self._stamp.pack(_PROBE_SEC, _PROBE_NANOSEC))
+        stamp = struct.Struct(order + 'iI')
+        stamp_offset = self._find(data, stamp.pack(_PROBE_SEC, _PROBE_NANOSEC))
         offsets = [self._find(data, struct.pack(order + 'd', v)) for v in values]
         starts, self._length = _cdr_layout(message.header.frame_id, self.names, self.counts)
-        if self._length > len(data) or self._stamp_offset != 4:
+        if self._length > len(data) or stamp_offset != 4:
             raise LayoutError(f'{self.topic}: not the XCDR1 layout of a JointState')
         # One struct for the whole message: the constant bytes (encapsulation header; frame
         # id, names and position count; velocity count; effort count; whatever follows the
         # data, nothing for XCDR1) as strings, with the stamp and the three runs of doubles
         # between them. The middleware's own serialiser leaves slack after the data (8 bytes
         # for two empty fields, say); a publisher sends, and rosbags accepts, only the data.
-        cuts = [0, self._stamp_offset, self._stamp_offset + self._stamp.size]
+        cuts = [0, stamp_offset, stamp_offset + stamp.size]
         first = 0
         for count, where in zip(self.counts, starts):
             if offsets[first:first + count] != list(range(where, where + 8 * count, 8)):
