@@ -121,3 +121,116 @@ def test_spillover_spectral_radius_explains_the_fd10_runs() -> None:
     decay = -math.log(radii['fd10 gains']) * case.plant.sample_rate_hz
     settled = run_case(case, quiet=True).figures['pd']['settling_time_s']
     assert 0.5 < settled * decay / math.log(50.0) < 2.0
+
+
+def _fd10_law(result, law: str) -> dict:
+    return next(figures for label, figures in result.figures.items()
+                if label.split(' ')[0] == law)
+
+
+def test_gain_sweep_runs_are_the_study_runs(results: dict) -> None:
+    """A sweep point (run in 1 s chunks) settles exactly where the study's run of the same
+    law and gains does; a diverging point is stopped and reported as not settled."""
+    from beam_bringup.closed_loop_study import gain_sweep
+
+    case = default_cases()['fd10']
+    points = gain_sweep(case, gains=((5.0, 20.0),), lowpass_hz=(15.0,),
+                        filters={'pd': (None,), 'usde': (0.1,), 'adaptive': (0.03,)},
+                        duration_s=case.duration_s, quiet=True)
+    for point in points:
+        figures = results['fd10'].figures[point.law]
+        assert point.settling_time_s == figures['settling_time_s'], point
+        assert point.peak_command_v == figures['peak_command_v'], point
+    diverging = gain_sweep(case, gains=((20.0, 100.0),), lowpass_hz=(0.0,),
+                           filters={'pd': (None,)}, duration_s=case.duration_s, quiet=True)
+    assert math.isinf(diverging[0].settling_time_s)
+    assert diverging[0].peak_command_v == 250.0
+
+
+def test_sweep_summaries_pick_the_best_and_match_gains() -> None:
+    from beam_bringup.closed_loop_study import (
+        best_points,
+        matched_speedups,
+        sweep_table,
+        SweepPoint,
+    )
+
+    points = [
+        SweepPoint('pd', 5.0, 20.0, 15.0, None, 0.8, 48.0),
+        SweepPoint('pd', 10.0, 10.0, 15.0, None, 0.6, 47.0),
+        SweepPoint('pd', 20.0, 100.0, 15.0, None, math.inf, 250.0),
+        SweepPoint('usde', 5.0, 20.0, 15.0, 0.1, 0.2, 50.0),
+        SweepPoint('usde', 5.0, 20.0, 15.0, 0.03, 0.5, 50.0),
+        SweepPoint('usde', 10.0, 10.0, 15.0, 0.1, 0.4, 50.0),
+        SweepPoint('usde', 20.0, 100.0, 15.0, 0.1, 0.1, 50.0),
+    ]
+    best = best_points(points)
+    assert best['pd'] is points[1] and best['usde'] is points[6]
+    ratio, law_point, pd_point = matched_speedups(points)['usde']
+    # (20, 100) is not compared: pd does not settle there
+    assert (ratio, law_point, pd_point) == (0.8 / 0.2, points[3], points[0])
+    table = sweep_table('toy', points)
+    assert '7 runs, 6 settled' in table
+    assert '| usde | 0.100 | alpha 20, beta 100, 15 Hz, kf 0.1 | 50.0 | 6.00x | 4.00x' in table
+
+
+@pytest.mark.slow
+def test_gain_sweep_finds_no_gain_where_usde_and_adaptive_settle_2x_faster_than_pd() -> None:
+    """The issue's FD K = 10 target, searched for over alpha, beta, low-pass and kf (the
+    README's sweep tables): the best of each law against the best of pd, and the largest
+    speed-up over pd at matched gains. Also checks that ``fd10_tuned`` runs each law at
+    the sweep's best gains."""
+    import os
+
+    from beam_bringup.closed_loop_study import (
+        best_points,
+        FD10_TUNED_GAINS,
+        gain_sweep,
+        matched_speedups,
+        sweep_table,
+    )
+
+    cases = default_cases()
+    for name in ('fd10', 'fd10_thesis_model'):
+        points = gain_sweep(cases[name], jobs=os.cpu_count() or 1, quiet=True)
+        print('\n' + sweep_table(name, points))
+        best = best_points(points)
+        matched = matched_speedups(points)
+        for law in ('usde', 'adaptive'):
+            assert best['pd'].settling_time_s / best[law].settling_time_s < 1.1, (name, law)
+        # at no gain on the grid do both laws reach 2x over pd
+        assert matched['adaptive'][0] < 1.5, name
+        if name == 'fd10':
+            for law, gains in FD10_TUNED_GAINS.items():
+                point = best[law]
+                assert (point.alpha, point.beta, point.lowpass_hz) == (
+                    gains['alpha'], gains['beta'], gains['measurement_lowpass_hz']), law
+                assert point.filter_time_constant_s == gains.get('filter_time_constant_s')
+
+
+def test_fd10_tuned_laws_settle_within_the_limits(results: dict) -> None:
+    tuned = results['fd10_tuned']
+    settle = {law: _fd10_law(tuned, law)['settling_time_s'] for law in ('pd', 'usde',
+                                                                       'adaptive')}
+    print('\nfd10_tuned (each law at its fastest swept gains): ' + ', '.join(
+        f'{law} {value:.3f} s' for law, value in settle.items()))
+    assert all(value < 0.3 for value in settle.values())
+    assert max(settle.values()) / min(settle.values()) < 1.3
+
+
+def test_thesis_two_mode_model_is_unstable_at_the_thesis_gains() -> None:
+    """The spillover is in the thesis's own two-mode model (2.112): with x1 taken from the
+    tip, the Ch. 5 and Ch. 6 pd gains give a right-half-plane pole near mode 2 for either
+    mode-2 damping, in continuous time with an ideal velocity."""
+    from beam_bringup.closed_loop_study import (
+        THESIS_MODE2_DAMPING,
+        thesis_two_mode_rightmost_pole,
+    )
+
+    for alpha, beta in ((20.0, 100.0), (120.0, 20.0)):
+        for c2 in THESIS_MODE2_DAMPING:
+            pole = thesis_two_mode_rightmost_pole(alpha, beta, c2)
+            assert pole.real > 50.0 and 240.0 < abs(pole.imag) < 290.0, (alpha, beta, c2)
+    # low gains with Ch. 4's mode-2 damping are stable; with (2.112)'s c2 = 1.62 not even those
+    assert thesis_two_mode_rightmost_pole(2.0, 5.0, THESIS_MODE2_DAMPING[1]).real < 0.0
+    assert thesis_two_mode_rightmost_pole(2.0, 5.0, THESIS_MODE2_DAMPING[0]).real > 0.0

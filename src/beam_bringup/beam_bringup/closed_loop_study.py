@@ -25,6 +25,9 @@ runs, exact to 1e-12, see ``tests/nodes/test_controller_node.py``). Cases:
     V s/m, the same low-pass): damping injection that keeps the beam's stiffness, for
     comparison with the model-based laws, which cancel it and place real poles at
     -alpha and -beta.
+``fd10_tuned``
+    ``fd10`` with each of pd, usde and adaptive at its own fastest gains of the sweep
+    (``--sweep``: alpha, beta, low-pass and kf over a grid): the best against the best.
 ``fd10_thesis_model``
     ``fd10`` with the thesis's own one-mode model as the controller's (Ch. 3: Theta1 =
     0.83 1/s, Theta2 = 1600 1/s^2, the same input gain): what Ch. 5 and Ch. 6 retain in
@@ -39,7 +42,7 @@ runs, exact to 1e-12, see ``tests/nodes/test_controller_node.py``). Cases:
     alpha = 2, beta = 3, kf = 0.1.
 
 Usage: ``python -m beam_bringup.closed_loop_study [--cases fd10 submerged]
-[--output DIR] [--models]``.
+[--output DIR] [--models] [--spillover] [--sweep [--jobs N]]``.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ import argparse
 from dataclasses import dataclass, field
 import json
 import math
+import os
 from pathlib import Path
 import sys
 import time
@@ -59,9 +63,10 @@ from beam_control.controllers import (
     one_mode_model_from_modal,
     VibrationController,
 )
-from beam_control.metrics import summarise_closed_loop
+from beam_control.metrics import settling_time_s, summarise_closed_loop
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_plant.plant import build_model, PlantConfig, PlantSimulation
+import numpy as np
 
 SAMPLE_RATE_HZ = 800.0
 MISMATCH = 0.8
@@ -76,6 +81,26 @@ CLASSIC_FD_GAINS = {'kp': 0.0, 'kd': 100.0, 'measurement_lowpass_hz': 15.0}
 CH5_GAINS = {'alpha': 20.0, 'beta': 100.0, 'filter_time_constant_s': 0.001}
 CH6_GAINS = {'alpha': 120.0, 'beta': 20.0, 'filter_time_constant_s': 0.001,
              'adaptation_gain': (1e11, 1e8), 'forgetting_rate_1ps': 0.1}
+
+
+FD10_TUNED_GAINS = {
+    'pd': {'alpha': 30.0, 'beta': 40.0, 'measurement_lowpass_hz': 25.0},
+    'usde': {'alpha': 30.0, 'beta': 30.0, 'measurement_lowpass_hz': 20.0,
+             'filter_time_constant_s': 0.1},
+    'adaptive': {'alpha': 30.0, 'beta': 30.0, 'measurement_lowpass_hz': 25.0,
+                 'filter_time_constant_s': 0.1, 'adaptation_gain': (1e11, 1e8),
+                 'forgetting_rate_1ps': 0.1},
+}
+"""Each law's fastest-settling gains on ``fd10`` in :func:`gain_sweep`'s grid (the slow test
+``test_gain_sweep_finds_no_2x`` checks they are the sweep's best)."""
+
+
+def _gains_text(gains: dict) -> str:
+    parts = [f"alpha {gains['alpha']:g}, beta {gains['beta']:g}",
+             f"{gains['measurement_lowpass_hz']:g} Hz"]
+    if 'filter_time_constant_s' in gains:
+        parts.append(f"kf {gains['filter_time_constant_s']:g}")
+    return ', '.join(parts)
 
 
 @dataclass(frozen=True)
@@ -179,6 +204,11 @@ def default_cases() -> dict[str, ClosedLoopCase]:
                 ('pd_classic (kd = 100 V s/m)', 'pd_classic', CLASSIC_FD_GAINS, ''),
             ]), 15.0),
     ]
+    cases.append(ClosedLoopCase(
+        'fd10_tuned', 'fd10 with each law at the fastest gains of the sweep (--sweep)',
+        fd_plant, _laws(fd_model, [
+            (f'{law} ({_gains_text(gains)})', law, gains, '')
+            for law, gains in FD10_TUNED_GAINS.items()]), 15.0))
     thesis_model = NominalModel(stiffness=THESIS_ONE_MODE[1], damping=THESIS_ONE_MODE[0],
                                 input_gain=fd_model.input_gain)
     cases.append(ClosedLoopCase(
@@ -343,8 +373,229 @@ def spillover_table(plant: PlantConfig, model: NominalModel,
     return '\n'.join(lines)
 
 
+THESIS_TWO_MODE = {'stiffness': (1532.98, 60207.0), 'input_gain': (9.64, 16.1493),
+                   'output': (-2.0, 2.0), 'damping_mode1': 1.62}
+"""The thesis's two-mode model (2.112): k [1/s^2], b [m/(s^2 V)], y = -2 x1 + 2 x2, c1 [1/s]."""
+
+
+def thesis_two_mode_rightmost_pole(alpha: float, beta: float, damping_mode2: float
+                                   ) -> complex:
+    """Rightmost closed-loop pole [1/s] of the thesis's two-mode model (2.112) under the
+    model-based pd law (5.23) with F_w_hat = 0, in continuous time with an ideal velocity,
+    x1 taken from the measured tip as y / W1(L) = y / -2 (so x1 = eta1 - eta2).
+
+    The law uses the (2.110) one-mode model (k1 = 1532.98, c1 = 1.62, b1 = 9.64);
+    ``damping_mode2`` is c2 of mode 2 (1.62 in (2.112), 2 zeta2 omega2 = 63.8 with Ch. 4's
+    zeta2 = 0.13). A positive real part: the thesis's own model is unstable at those gains.
+    """
+    import numpy as np
+
+    (k1, k2), (b1, b2), (w1, w2) = (THESIS_TWO_MODE['stiffness'],
+                                    THESIS_TWO_MODE['input_gain'], THESIS_TWO_MODE['output'])
+    c1 = THESIS_TWO_MODE['damping_mode1']
+    # x1 = y / w1 = eta1 + (w2 / w1) eta2
+    # u = ((k1 - beta alpha) x1 + (c1 - beta - alpha) x1') / b1
+    gain_x1, gain_x2 = (k1 - beta * alpha) / b1, (c1 - beta - alpha) / b1
+    ratio = w2 / w1
+    feedback = np.array([gain_x1, ratio * gain_x1, gain_x2, ratio * gain_x2])
+    a = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                  [-k1, 0.0, -c1, 0.0], [0.0, -k2, 0.0, -float(damping_mode2)]])
+    a[2] += b1 * feedback
+    a[3] += b2 * feedback
+    poles = np.linalg.eigvals(a)
+    return complex(poles[np.argmax(poles.real)])
+
+
+def thesis_two_mode_table(gains: Sequence[tuple[float, float]],
+                          damping_mode2: Sequence[float]) -> str:
+    """Markdown table of :func:`thesis_two_mode_rightmost_pole` over gains and c2."""
+    lines = ['| alpha [1/s] | beta [1/s] | c2 [1/s] | rightmost pole [1/s] | verdict |',
+             '|---|---|---|---|---|']
+    for alpha, beta in gains:
+        for c2 in damping_mode2:
+            pole = thesis_two_mode_rightmost_pole(alpha, beta, c2)
+            verdict = 'unstable' if pole.real > 0.0 else 'stable'
+            lines.append(f'| {alpha:g} | {beta:g} | {c2:.2f} | {pole.real:.2f} '
+                         f'{pole.imag:+.2f}j | {verdict} |')
+    return '\n'.join(lines)
+
+
+THESIS_MODE2_DAMPING = (1.62, 2.0 * 0.13 * 245.3711)
+"""c2 of (2.112) and 2 zeta2 omega2 with Ch. 4's zeta2 = 0.13, omega2 = 245.3711 [1/s]."""
+
 SPILLOVER_GAINS = ((20.0, 100.0), (120.0, 20.0), (2.0, 5.0), (3.0, 7.0), (5.0, 20.0))
 SPILLOVER_LOWPASS_HZ = (0.0, 15.0)
+
+
+SWEEP_CASES = ('fd10', 'fd10_thesis_model')
+"""The cases :func:`gain_sweep` runs by default (``--sweep``)."""
+
+SWEEP_GAINS = tuple((alpha, beta) for alpha in (5.0, 10.0, 20.0, 30.0, 40.0)
+                    for beta in (5.0, 10.0, 20.0, 30.0, 40.0, 60.0))
+"""(alpha, beta) [1/s] of the sweep, from below the fd10 case's (5, 20) to past the
+spillover limit (pd settles fastest inside the grid, at (30, 40) with 25 Hz)."""
+
+SWEEP_LOWPASS_HZ = (10.0, 15.0, 20.0, 25.0, 30.0)
+"""Measurement low-pass cut-offs of the sweep [Hz] (none is unstable at every gain)."""
+
+SWEEP_FILTER_S = {'pd': (None,), 'usde': (0.1, 0.05, 0.03), 'adaptive': (0.1, 0.05, 0.03)}
+"""kf [s] per law (None: the law has none). kf = 0.01 diverges at every swept gain."""
+
+SWEEP_DURATION_S = 6.0
+"""Simulated time of each sweep run [s]."""
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One run of the gain sweep: a law and its gains, and how it settled."""
+
+    law: str
+    alpha: float
+    beta: float
+    lowpass_hz: float
+    filter_time_constant_s: float | None
+    settling_time_s: float
+    """inf: not settled within the run, or stopped as diverging."""
+    peak_command_v: float
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        """(alpha, beta, low-pass): what the laws of a matched comparison share."""
+        return (self.alpha, self.beta, self.lowpass_hz)
+
+
+def _settle_or_stop(plant: PlantConfig, settings: ControllerSettings,
+                    duration_s: float) -> tuple[float, float]:
+    """(2 % settling time of the true tip, peak |command|) of one release, run in 1 s
+    chunks; a run whose tip leaves 1.5x the release or that saturates over half of a
+    chunk is stopped and reported as not settled (inf)."""
+    simulation = PlantSimulation(plant)
+    controller = VibrationController(plant.sample_period_s, settings)
+    chunk = int(round(plant.sample_rate_hz))
+    total = int(round(duration_s * plant.sample_rate_hz))
+    times, tips, peak = [], [], 0.0
+    release = abs(plant.tip_release_m)
+    done = 0
+    while done < total:
+        run = simulate_closed_loop(simulation, controller, min(chunk, total - done))
+        done += run.time_s.size
+        times.append(run.time_s)
+        tips.append(run.tip_true_m)
+        peak = max(peak, float(np.max(np.abs(run.command_v))))
+        if (np.max(np.abs(run.tip_true_m)) > 1.5 * release
+                or float(run.saturated.mean()) > 0.5):
+            return math.inf, peak
+    tip = np.concatenate(tips)
+    return settling_time_s(np.concatenate(times), tip), peak
+
+
+def _sweep_run(job: tuple[PlantConfig, ControllerSettings, float]) -> tuple[float, float]:
+    return _settle_or_stop(*job)
+
+
+def gain_sweep(case: ClosedLoopCase, gains: Sequence[tuple[float, float]] = SWEEP_GAINS,
+               lowpass_hz: Sequence[float] = SWEEP_LOWPASS_HZ,
+               filters: dict[str, Sequence[float | None]] | None = None,
+               duration_s: float = SWEEP_DURATION_S, jobs: int = 1, quiet: bool = False
+               ) -> list[SweepPoint]:
+    """Every law of ``filters`` ('pd', 'usde', 'adaptive' by default) at every (alpha,
+    beta), low-pass and kf on the plant and controller model of ``case``.
+
+    The adaptive law keeps the Gamma and l of ``case``'s adaptive run (Ch. 6's); the others
+    their defaults. ``jobs`` > 1 spreads the runs over that many processes (same results).
+    The answer to "is there a gain at which a law settles 2x faster than pd": compare the
+    best of each law (:func:`sweep_table`).
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    filters = SWEEP_FILTER_S if filters is None else filters
+    base = {law.settings.law: law.settings for law in case.laws}
+    model = next(iter(base.values())).model
+    grid = [(law, float(alpha), float(beta), float(cutoff), kf)
+            for alpha, beta in gains for cutoff in lowpass_hz
+            for law, kfs in filters.items() for kf in kfs]
+    work = []
+    for law, alpha, beta, cutoff, kf in grid:
+        settings = base.get(law, ControllerSettings(law=law, model=model)).replace(
+            alpha=alpha, beta=beta, measurement_lowpass_hz=cutoff)
+        if kf is not None:
+            settings = settings.replace(filter_time_constant_s=kf)
+        work.append((case.plant, settings, duration_s))
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    outcomes = pool.map(_sweep_run, work, chunksize=4) if pool else map(_sweep_run, work)
+    points = []
+    try:
+        for (law, alpha, beta, cutoff, kf), (settle, peak) in zip(grid, outcomes):
+            points.append(SweepPoint(law, alpha, beta, cutoff, kf, settle, peak))
+            if not quiet:
+                sys.stderr.write(f'\r  sweep {case.name}: {len(points)}/{len(grid)} runs')
+                sys.stderr.flush()
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    if not quiet:
+        sys.stderr.write('\n')
+    return points
+
+
+def best_points(points: Sequence[SweepPoint]) -> dict[str, SweepPoint]:
+    """The fastest-settling point of each law (first on the grid among equals)."""
+    best: dict[str, SweepPoint] = {}
+    for point in points:
+        if point.law not in best or point.settling_time_s < best[point.law].settling_time_s:
+            best[point.law] = point
+    return best
+
+
+def matched_speedups(points: Sequence[SweepPoint], reference: str = 'pd'
+                     ) -> dict[str, tuple[float, SweepPoint, SweepPoint]]:
+    """Per law: the largest settling(reference) / settling(law) at the same (alpha, beta,
+    low-pass) (the law's best kf there), with the two points; only where both settle."""
+    reference_at = {p.gains: p for p in points
+                    if p.law == reference and math.isfinite(p.settling_time_s)}
+    largest: dict[str, tuple[float, SweepPoint, SweepPoint]] = {}
+    for point in points:
+        base = reference_at.get(point.gains)
+        if (point.law == reference or base is None
+                or not math.isfinite(point.settling_time_s) or point.settling_time_s == 0.0):
+            continue
+        ratio = base.settling_time_s / point.settling_time_s
+        if point.law not in largest or ratio > largest[point.law][0]:
+            largest[point.law] = (ratio, point, base)
+    return largest
+
+
+def _point_text(point: SweepPoint) -> str:
+    kf = '' if point.filter_time_constant_s is None else (
+        f', kf {point.filter_time_constant_s:g}')
+    return f'alpha {point.alpha:g}, beta {point.beta:g}, {point.lowpass_hz:g} Hz{kf}'
+
+
+def sweep_table(name: str, points: Sequence[SweepPoint], reference: str = 'pd') -> str:
+    """Markdown: each law's best settling time and gains, its speed-up over the best of
+    ``reference``, and its largest speed-up over ``reference`` at matched gains."""
+    best = best_points(points)
+    matched = matched_speedups(points, reference)
+    base = best[reference].settling_time_s
+    stable = sum(math.isfinite(p.settling_time_s) for p in points)
+    lines = [f'{name}: {len(points)} runs, {stable} settled within the run',
+             '',
+             f'| law | best settling [s] | at | peak abs(u) [V] | best / best {reference} '
+             f'| largest matched speed-up over {reference} | at |',
+             '|---|---|---|---|---|---|---|']
+    for law, point in best.items():
+        if law == reference:
+            ratio_text, matched_text, where = '1', '', ''
+        else:
+            ratio_text = f'{base / point.settling_time_s:.2f}x'
+            entry = matched.get(law)
+            matched_text = '' if entry is None else (
+                f'{entry[0]:.2f}x ({entry[2].settling_time_s:.2f} s against '
+                f'{entry[1].settling_time_s:.2f} s)')
+            where = '' if entry is None else _point_text(entry[1])
+        lines.append(f'| {law} | {point.settling_time_s:.3f} | {_point_text(point)} | '
+                     f'{point.peak_command_v:.1f} | {ratio_text} | {matched_text} | {where} |')
+    return '\n'.join(lines)
 
 
 def plot_results(results: Sequence[CaseResult], path: Path) -> Path:
@@ -385,12 +636,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--spillover', action='store_true',
                         help="print the pd loop's spectral radius on the FD K = 10 beam and "
                         'stop')
+    parser.add_argument('--sweep', action='store_true',
+                        help='run pd, usde and adaptive over a grid of gains on the FD K = 10 '
+                        "cases (or --cases), print each law's best and stop (about 5 min)")
+    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
+                        help='processes for --sweep (default: one per CPU)')
     parser.add_argument('--quiet', action='store_true')
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f'--jobs must be >= 1, got {args.jobs}')
+    if args.sweep:
+        names = list(SWEEP_CASES) if args.cases == list(cases) else args.cases
+        for name in names:
+            points = gain_sweep(cases[name], jobs=args.jobs, quiet=args.quiet)
+            print(sweep_table(name, points) + '\n')
+        return 0
     if args.spillover:
         case = cases['fd10']
         print(spillover_table(case.plant, case.laws[0].settings.model, SPILLOVER_GAINS,
                               SPILLOVER_LOWPASS_HZ))
+        print('\nThe thesis two-mode model (2.112), x1 = y / -2, continuous time:\n')
+        print(thesis_two_mode_table(SPILLOVER_GAINS[:3], THESIS_MODE2_DAMPING))
         return 0
     if args.models:
         for name in args.cases:
@@ -406,10 +672,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             ratios = speed_ratios(result, 'none', others)
             print(f'{result.case.name}: settling speed-up over no control: ' + ', '.join(
                 f'{label} {ratio:.2f}x' for label, ratio in ratios.items()))
-        if result.case.name == 'fd10':
-            ratios = speed_ratios(result, 'pd', ['usde', 'adaptive'])
-            print('fd10: settling speed-up over pd: ' + ', '.join(
-                f'{label} {ratio:.2f}x' for label, ratio in ratios.items()))
+        if result.case.name in ('fd10', 'fd10_tuned'):
+            labels = {label.split(' ')[0]: label for label in result.figures}
+            ratios = speed_ratios(result, labels['pd'], [labels['usde'], labels['adaptive']])
+            print(f'{result.case.name}: settling speed-up over pd: ' + ', '.join(
+                f"{label.split(' ')[0]} {ratio:.2f}x" for label, ratio in ratios.items()))
     if args.output is not None:
         args.output.mkdir(parents=True, exist_ok=True)
         plot = plot_results(results, args.output / 'closed_loop.png')
