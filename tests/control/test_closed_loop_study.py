@@ -128,10 +128,10 @@ def _fd10_law(result, law: str) -> dict:
                 if label.split(' ')[0] == law)
 
 
-def test_gain_sweep_runs_are_the_study_runs(results: dict) -> None:
+def test_gain_sweep_runs_are_the_study_runs(results: dict, tmp_path) -> None:
     """A sweep point (run in 1 s chunks) settles exactly where the study's run of the same
     law and gains does; a diverging point is stopped and reported as not settled."""
-    from beam_bringup.closed_loop_study import gain_sweep
+    from beam_bringup.closed_loop_study import gain_sweep, plot_sweep
 
     case = default_cases()['fd10']
     points = gain_sweep(case, gains=((5.0, 20.0),), lowpass_hz=(15.0,),
@@ -145,6 +145,8 @@ def test_gain_sweep_runs_are_the_study_runs(results: dict) -> None:
                            filters={'pd': (None,)}, duration_s=case.duration_s, quiet=True)
     assert math.isinf(diverging[0].settling_time_s)
     assert diverging[0].peak_command_v == 250.0
+    plot = plot_sweep('fd10', points + diverging, tmp_path / 'sweep.png')
+    assert plot.stat().st_size > 10_000
 
 
 def test_sweep_summaries_pick_the_best_and_match_gains() -> None:

@@ -598,6 +598,44 @@ def sweep_table(name: str, points: Sequence[SweepPoint], reference: str = 'pd') 
     return '\n'.join(lines)
 
 
+def plot_sweep(name: str, points: Sequence[SweepPoint], path: Path) -> Path:
+    """One panel per law: its fastest settling time at each (alpha, beta) over the swept
+    low-pass cut-offs and kf, as a colour map (blank where no run settled)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    laws = list(dict.fromkeys(point.law for point in points))
+    alphas = sorted({point.alpha for point in points})
+    betas = sorted({point.beta for point in points})
+    grids = {law: np.full((len(betas), len(alphas)), np.nan) for law in laws}
+    for point in points:
+        if math.isfinite(point.settling_time_s):
+            cell = (betas.index(point.beta), alphas.index(point.alpha))
+            grid = grids[point.law]
+            grid[cell] = np.fmin(grid[cell], point.settling_time_s)
+    finite = [value for grid in grids.values() for value in grid[np.isfinite(grid)]]
+    top = max(finite) if finite else 1.0
+    fig, axes = plt.subplots(1, len(laws), figsize=(4.4 * len(laws), 3.8), squeeze=False,
+                             layout='constrained')
+    for ax, law in zip(axes[0], laws):
+        image = ax.imshow(grids[law], origin='lower', cmap='viridis_r', vmin=0.0, vmax=top,
+                          aspect='auto')
+        for (row, col), value in np.ndenumerate(grids[law]):
+            if np.isfinite(value):
+                ax.text(col, row, f'{value:.2f}', ha='center', va='center', fontsize=7,
+                        color='black' if value < 0.5 * top else 'white')
+        ax.set_xticks(range(len(alphas)), [f'{a:g}' for a in alphas])
+        ax.set_yticks(range(len(betas)), [f'{b:g}' for b in betas])
+        ax.set_xlabel('alpha [1/s]')
+        ax.set_ylabel('beta [1/s]')
+        ax.set_title(f'{name}: {law}')
+    fig.colorbar(image, ax=axes[0].tolist(), label='fastest 2 % settling [s] (blank: none)')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_results(results: Sequence[CaseResult], path: Path) -> Path:
     """Tip displacement and command of every law, one row per case."""
     import matplotlib
@@ -630,7 +668,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     cases = default_cases()
     parser.add_argument('--cases', nargs='+', choices=list(cases), default=list(cases))
     parser.add_argument('--output', type=Path, default=None,
-                        help='folder for closed_loop.png and closed_loop.json')
+                        help='folder for closed_loop.png and closed_loop.json (with --sweep: '
+                        'sweep_CASE.png)')
     parser.add_argument('--models', action='store_true',
                         help="print each case's controller model and stop")
     parser.add_argument('--spillover', action='store_true',
@@ -650,6 +689,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name in names:
             points = gain_sweep(cases[name], jobs=args.jobs, quiet=args.quiet)
             print(sweep_table(name, points) + '\n')
+            if args.output is not None:
+                args.output.mkdir(parents=True, exist_ok=True)
+                print(f"plot: {plot_sweep(name, points, args.output / f'sweep_{name}.png')}")
         return 0
     if args.spillover:
         case = cases['fd10']
