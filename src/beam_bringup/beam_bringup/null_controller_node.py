@@ -26,12 +26,9 @@ class NullControllerNode(Node):
             'Constant command [V]', -1e4, 1e4))
         self.replies = 0
         self.rejected = 0
-        self._pub = self.create_publisher(
-            contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+        self._pub = contracts.COMMAND.create_publisher(self)
         self._write = contracts.COMMAND.writer()
-        self.create_subscription(
-            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
-            contracts.MEASUREMENT.qos)
+        contracts.MEASUREMENT.create_subscription(self, self.on_measurement)
 
     def on_measurement(self, msg: Any) -> None:
         """Reply with the constant voltage, stamped with the sample's stamp."""

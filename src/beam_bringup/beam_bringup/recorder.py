@@ -93,14 +93,11 @@ class RecorderNode(Node):
         for name in self.get_parameter('topics').value:
             contract = contracts.topic(name)
             self.writer.add_topic(contract.name, contract.type_name)
-            qos = contract.qos
             if contract is contracts.CLOCK:
-                self.create_subscription(
-                    contract.msg_type, contract.name, self._on_clock, qos, raw=True)
+                contract.create_subscription(self, self._on_clock, raw=True)
             else:
-                self.create_subscription(
-                    contract.msg_type, contract.name,
-                    lambda data, topic=contract.name: self._on_raw(topic, data), qos, raw=True)
+                contract.create_subscription(
+                    self, lambda data, topic=contract.name: self._on_raw(topic, data), raw=True)
         self.get_logger().info(f'recording {len(self.writer.counts)} topics to {out}')
 
     def _now_ns(self) -> int:

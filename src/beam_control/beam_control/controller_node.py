@@ -246,15 +246,9 @@ class ControllerNode(Node):
         self._samples_since_diag = 0
 
         depth = int(self._values['publisher_depth'])
-        self._pub_command = self.create_publisher(
-            contracts.COMMAND.msg_type, contracts.COMMAND.name,
-            contracts.qos_with_depth(contracts.COMMAND.qos, depth))
-        self._pub_state = self.create_publisher(
-            contracts.CONTROLLER_STATE.msg_type, contracts.CONTROLLER_STATE.name,
-            contracts.qos_with_depth(contracts.CONTROLLER_STATE.qos, depth))
-        self._pub_diag = self.create_publisher(
-            contracts.CONTROL_DIAGNOSTICS.msg_type, contracts.CONTROL_DIAGNOSTICS.name,
-            contracts.CONTROL_DIAGNOSTICS.qos)
+        self._pub_command = contracts.COMMAND.create_publisher(self, depth)
+        self._pub_state = contracts.CONTROLLER_STATE.create_publisher(self, depth)
+        self._pub_diag = contracts.CONTROL_DIAGNOSTICS.create_publisher(self)
         # Serialised once and packed per sample (5 us less per topic than message objects).
         self._write_command = joint_state_writer(contracts.COMMAND)
         self._write_state = joint_state_writer(contracts.CONTROLLER_STATE)
@@ -278,9 +272,8 @@ class ControllerNode(Node):
         self._zero_periods_per_second = max(1, int(round(self.sample_rate_hz)))
         # Measurements as bytes, read by one struct call (a message object costs ~13 us).
         self._measurements = TopicReader(contracts.MEASUREMENT)
-        self.create_subscription(
-            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name, self.on_measurement,
-            contracts.MEASUREMENT.qos, raw=self._measurements.raw)
+        contracts.MEASUREMENT.create_subscription(self, self.on_measurement,
+                                                  raw=self._measurements.raw)
         # The watchdog can trip at every hiccup of a real-time stream, and an rclpy log call
         # costs 1-7 ms here: its messages go through LogThrottle (~10 us, at most one a
         # second; the diagnostics count every trip). The line below also warms rclpy's own

@@ -91,20 +91,17 @@ class ExcitationNode(Node):
         self.rejected = 0
         self.clipped = 0
         self._log = LogThrottle(self.get_logger(), 5.0)
-        self._pub = self.create_publisher(
-            contracts.COMMAND.msg_type, contracts.COMMAND.name, contracts.COMMAND.qos)
+        self._pub = contracts.COMMAND.create_publisher(self)
         # Bytes in and out, as the controller (beam_msgs_py.serialized_writer).
         self._write = joint_state_writer(contracts.COMMAND)
         self._send = bytes_publisher(self._pub, self._write)
         self._measurements = TopicReader(contracts.MEASUREMENT)
         self._commands = TopicReader(contracts.CONTROLLER_COMMAND)
-        self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
-                                 self.on_measurement, contracts.MEASUREMENT.qos,
-                                 raw=self._measurements.raw)
+        contracts.MEASUREMENT.create_subscription(self, self.on_measurement,
+                                                  raw=self._measurements.raw)
         if self.mode == 'add':
-            self.create_subscription(
-                contracts.CONTROLLER_COMMAND.msg_type, contracts.CONTROLLER_COMMAND.name,
-                self.on_controller, contracts.CONTROLLER_COMMAND.qos, raw=self._commands.raw)
+            contracts.CONTROLLER_COMMAND.create_subscription(self, self.on_controller,
+                                                             raw=self._commands.raw)
 
     def on_measurement(self, msg: Any) -> None:
         """replace: answer sample k now; add: nothing to do until the controller answers."""

@@ -48,9 +48,7 @@ class DifferentiatorNode(EstimatorNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('differentiator', PARAMETERS, **kwargs)
-        self._pub = self.create_publisher(
-            contracts.DIFFERENTIATOR_STATES.msg_type, contracts.DIFFERENTIATOR_STATES.name,
-            contracts.DIFFERENTIATOR_STATES.qos)
+        self._pub = contracts.DIFFERENTIATOR_STATES.create_publisher(self)
         self._write = joint_state_writer(contracts.DIFFERENTIATOR_STATES)
         self._publish = bytes_publisher(self._pub, self._write)
         self.subscribe_inputs()

@@ -128,9 +128,7 @@ class EstimatorNode(Node, ABC):
         self._use_measured_input = self.input_source == 'measurement'
         if period_ns is not None:
             self.algorithm = self.make_algorithm(period_ns * 1e-9, self._values)
-        self._pub_diag = self.create_publisher(
-            contracts.ESTIMATION_DIAGNOSTICS.msg_type, contracts.ESTIMATION_DIAGNOSTICS.name,
-            contracts.ESTIMATION_DIAGNOSTICS.qos)
+        self._pub_diag = contracts.ESTIMATION_DIAGNOSTICS.create_publisher(self)
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
         # Warnings per sample, at most one a second per kind, the others costing nothing
@@ -144,20 +142,13 @@ class EstimatorNode(Node, ABC):
         once their output publishers exist: a plant that waits for its subscribers then
         never starts before the outputs can be recorded."""
         depth = int(self.get_parameter('queue_depth').value)
-
-        def qos(contract: contracts.TopicContract) -> Any:
-            profile = contracts.qos_with_depth(contract.qos, depth)
-            return (contracts.best_effort(profile) if self.input_reliability == 'best_effort'
-                    else profile)
-
+        reliability = self.input_reliability
         # The measurements arrive as bytes, read by one struct call: building the message
         # object would cost the middleware about 13 us a sample.
-        self.create_subscription(contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
-                                 self.on_measurement, qos(contracts.MEASUREMENT),
-                                 raw=self._measurements.raw)
+        contracts.MEASUREMENT.create_subscription(self, self.on_measurement, depth, reliability,
+                                                  raw=self._measurements.raw)
         if self.input_source == 'command':
-            self.create_subscription(contracts.COMMAND.msg_type, contracts.COMMAND.name,
-                                     self.on_command, qos(contracts.COMMAND))
+            contracts.COMMAND.create_subscription(self, self.on_command, depth, reliability)
 
     # -- to implement ----------------------------------------------------------------------
     @abstractmethod

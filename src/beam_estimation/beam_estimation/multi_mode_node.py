@@ -131,12 +131,8 @@ class MultiModeEstimatorNode(EstimatorNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('multi_mode_estimator', PARAMETERS, **kwargs)
-        self._pub_params = self.create_publisher(
-            contracts.MULTI_MODE_PARAMETERS.msg_type, contracts.MULTI_MODE_PARAMETERS.name,
-            contracts.MULTI_MODE_PARAMETERS.qos)
-        self._pub_modal = self.create_publisher(
-            contracts.MULTI_MODE_MODAL.msg_type, contracts.MULTI_MODE_MODAL.name,
-            contracts.MULTI_MODE_MODAL.qos)
+        self._pub_params = contracts.MULTI_MODE_PARAMETERS.create_publisher(self)
+        self._pub_modal = contracts.MULTI_MODE_MODAL.create_publisher(self)
         self._layout: tuple[Any, ...] | None = None
         self.subscribe_inputs()
 

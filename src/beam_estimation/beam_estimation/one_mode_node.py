@@ -72,15 +72,9 @@ class OneModeEstimatorNode(EstimatorNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('one_mode_estimator', PARAMETERS, **kwargs)
-        self._pub_states = self.create_publisher(
-            contracts.ONE_MODE_STATES.msg_type, contracts.ONE_MODE_STATES.name,
-            contracts.ONE_MODE_STATES.qos)
-        self._pub_params = self.create_publisher(
-            contracts.ONE_MODE_PARAMETERS.msg_type, contracts.ONE_MODE_PARAMETERS.name,
-            contracts.ONE_MODE_PARAMETERS.qos)
-        self._pub_modal = self.create_publisher(
-            contracts.ONE_MODE_MODAL.msg_type, contracts.ONE_MODE_MODAL.name,
-            contracts.ONE_MODE_MODAL.qos)
+        self._pub_states = contracts.ONE_MODE_STATES.create_publisher(self)
+        self._pub_params = contracts.ONE_MODE_PARAMETERS.create_publisher(self)
+        self._pub_modal = contracts.ONE_MODE_MODAL.create_publisher(self)
         self._write_states = joint_state_writer(contracts.ONE_MODE_STATES)
         self._write_params = joint_state_writer(contracts.ONE_MODE_PARAMETERS)
         self._write_modal = joint_state_writer(contracts.ONE_MODE_MODAL, ['mode1'], 1, 1)

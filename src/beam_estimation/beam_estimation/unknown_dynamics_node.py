@@ -77,9 +77,7 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('unknown_dynamics_estimator', PARAMETERS, **kwargs)
-        self._pub = self.create_publisher(
-            contracts.DISTURBANCE_ESTIMATE.msg_type, contracts.DISTURBANCE_ESTIMATE.name,
-            contracts.DISTURBANCE_ESTIMATE.qos)
+        self._pub = contracts.DISTURBANCE_ESTIMATE.create_publisher(self)
         self._write: Any = None
         self._publish: Any = None
         self.subscribe_inputs()

@@ -19,7 +19,7 @@ import array
 from dataclasses import dataclass
 import math
 import sys
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -153,6 +153,27 @@ class TopicContract:
         msg.name = list(names)
         msg.position = values
         return msg
+
+    def qos_for(self, depth: int = 0, reliability: str = 'reliable') -> QoSProfile:
+        """The contract's QoS, its KEEP_LAST depth replaced by ``depth`` > 0
+        (:func:`qos_with_depth`); ``reliability = 'best_effort'``: for a reader that must
+        never hold a reliable writer back (:func:`best_effort`)."""
+        if reliability not in ('reliable', 'best_effort'):
+            raise ValueError(f"reliability must be 'reliable' or 'best_effort', got "
+                             f'{reliability!r}')
+        profile = qos_with_depth(self.qos, depth)
+        return best_effort(profile) if reliability == 'best_effort' else profile
+
+    def create_publisher(self, node: Any, depth: int = 0) -> Any:
+        """A publisher of this topic on the rclpy ``node`` (type, name, :meth:`qos_for`)."""
+        return node.create_publisher(self.msg_type, self.name, self.qos_for(depth))
+
+    def create_subscription(self, node: Any, callback: Callable[[Any], None], depth: int = 0,
+                            reliability: str = 'reliable', raw: bool = False) -> Any:
+        """A subscription to this topic on the rclpy ``node`` (type, name,
+        :meth:`qos_for`); ``raw``: the callback takes the serialised bytes."""
+        return node.create_subscription(self.msg_type, self.name, callback,
+                                        self.qos_for(depth, reliability), raw=raw)
 
     def writer(self, names: Sequence[str] | None = None) -> 'JointStateWriter':
         """A reusable message for publishing this topic at a high rate (see

@@ -219,27 +219,16 @@ class PlantNode(Node):
         depth = int(self.get_parameter('publisher_depth').value)
         if depth < 0:
             depth = contracts.REALTIME_PUBLISHER_DEPTH if self.mode == 'realtime' else 0
-        self._pub_measurement = self.create_publisher(
-            contracts.MEASUREMENT.msg_type, contracts.MEASUREMENT.name,
-            contracts.qos_with_depth(contracts.MEASUREMENT.qos, depth))
-        self._pub_output = self.create_publisher(
-            contracts.TRUE_OUTPUT.msg_type, contracts.TRUE_OUTPUT.name,
-            contracts.qos_with_depth(contracts.TRUE_OUTPUT.qos, depth))
-        self._pub_state = self.create_publisher(
-            contracts.TRUE_STATE.msg_type, contracts.TRUE_STATE.name,
-            contracts.qos_with_depth(contracts.TRUE_STATE.qos, depth))
-        self._pub_modal = self.create_publisher(
-            contracts.TRUE_MODAL.msg_type, contracts.TRUE_MODAL.name, contracts.TRUE_MODAL.qos)
-        self._pub_clock = self.create_publisher(
-            contracts.CLOCK.msg_type, contracts.CLOCK.name, contracts.CLOCK.qos)
-        self._pub_diag = self.create_publisher(
-            contracts.PLANT_DIAGNOSTICS.msg_type, contracts.PLANT_DIAGNOSTICS.name,
-            contracts.PLANT_DIAGNOSTICS.qos)
+        self._pub_measurement = contracts.MEASUREMENT.create_publisher(self, depth)
+        self._pub_output = contracts.TRUE_OUTPUT.create_publisher(self, depth)
+        self._pub_state = contracts.TRUE_STATE.create_publisher(self, depth)
+        self._pub_modal = contracts.TRUE_MODAL.create_publisher(self)
+        self._pub_clock = contracts.CLOCK.create_publisher(self)
+        self._pub_diag = contracts.PLANT_DIAGNOSTICS.create_publisher(self)
         # Commands as bytes, read by one struct call (a message object costs several us).
         self._commands = TopicReader(contracts.COMMAND)
-        self._sub_command = self.create_subscription(
-            contracts.COMMAND.msg_type, contracts.COMMAND.name, self.on_command,
-            contracts.COMMAND.qos, raw=self._commands.raw)
+        self._sub_command = contracts.COMMAND.create_subscription(
+            self, self.on_command, raw=self._commands.raw)
         self._wait_topics = [name.strip() for name in str(
             self.get_parameter('lockstep_wait_topics').value).split(',') if name.strip()]
         self._answered_ns = {name: -1 for name in self._wait_topics}
