@@ -131,18 +131,19 @@ def _fd10_law(result, law: str) -> dict:
 def test_gain_sweep_runs_are_the_study_runs(results: dict, tmp_path) -> None:
     """A sweep point (run in 1 s chunks) settles exactly where the study's run of the same
     law and gains does; a diverging point is stopped and reported as not settled."""
-    from beam_bringup.closed_loop_study import gain_sweep, plot_sweep
+    from beam_bringup.closed_loop_study import gain_sweep, plot_sweep, SweepGrid
 
     case = default_cases()['fd10']
-    points = gain_sweep(case, gains=((5.0, 20.0),), lowpass_hz=(15.0,),
-                        filters={'pd': (None,), 'usde': (0.1,), 'adaptive': (0.03,)},
-                        duration_s=case.duration_s, quiet=True)
+    grid = SweepGrid(gains=((5.0, 20.0),), lowpass_hz=(15.0,),
+                     filters={'pd': (None,), 'usde': (0.1,), 'adaptive': (0.03,)},
+                     duration_s=case.duration_s)
+    points = gain_sweep(case, grid, quiet=True)
     for point in points:
         figures = results['fd10'].figures[point.law]
         assert point.settling_time_s == figures['settling_time_s'], point
         assert point.peak_command_v == figures['peak_command_v'], point
-    diverging = gain_sweep(case, gains=((20.0, 100.0),), lowpass_hz=(0.0,),
-                           filters={'pd': (None,)}, duration_s=case.duration_s, quiet=True)
+    diverging = gain_sweep(case, SweepGrid(gains=((20.0, 100.0),), lowpass_hz=(0.0,),
+                                           filters={'pd': (None,)}), quiet=True)
     assert math.isinf(diverging[0].settling_time_s)
     assert diverging[0].peak_command_v == 250.0
     plot = plot_sweep('fd10', points + diverging, tmp_path / 'sweep.png')
@@ -152,6 +153,7 @@ def test_gain_sweep_runs_are_the_study_runs(results: dict, tmp_path) -> None:
 def test_sweep_summaries_pick_the_best_and_match_gains() -> None:
     from beam_bringup.closed_loop_study import (
         best_points,
+        jointly_faster,
         matched_speedups,
         sweep_table,
         SweepPoint,
@@ -173,15 +175,21 @@ def test_sweep_summaries_pick_the_best_and_match_gains() -> None:
     assert (ratio, law_point, pd_point) == (0.8 / 0.2, points[3], points[0])
     table = sweep_table('toy', points)
     assert '7 runs, 6 settled' in table
-    assert '| usde | 0.100 | alpha 20, beta 100, 15 Hz, kf 0.1 | 50.0 | 6.00x | 4.00x' in table
+    assert ('| usde | 0.100 | alpha 20, beta 100, 15 Hz, kf 0.1 | 50.0 | 6.00x | not settled '
+            '| 4.00x') in table
+    # (5, 20): 0.8 / 0.2 = 4x; (10, 10): 0.6 / 0.4 = 1.5x; (20, 100): pd does not settle
+    assert jointly_faster(points) == ([(5.0, 20.0, 15.0)], 2)
+    assert 'usde both settle at least 2x faster than pd at 1 of the 2 gains' in table
 
 
 @pytest.mark.slow
-def test_gain_sweep_finds_no_gain_where_usde_and_adaptive_settle_2x_faster_than_pd() -> None:
-    """The issue's FD K = 10 target, searched for over alpha, beta, low-pass and kf (the
+def test_gain_sweep_best_against_best() -> None:
+    """The issue's FD K = 10 target searched for over alpha, beta, low-pass and kf (the
     README's sweep tables): the best of each law against the best of pd, and the largest
-    speed-up over pd at matched gains. Also checks that ``fd10_tuned`` runs each law at
-    the sweep's best gains."""
+    speed-up over pd at matched gains. With a controller model of the right input gain no
+    law gains on pd (and adaptive not even at matched gains); with the thesis's (2.110)
+    model adaptive settles over twice as fast as pd at its best and USDE does not. Also
+    checks that ``fd10_tuned`` runs each law at the sweep's best gains."""
     import os
 
     from beam_bringup.closed_loop_study import (
@@ -189,25 +197,59 @@ def test_gain_sweep_finds_no_gain_where_usde_and_adaptive_settle_2x_faster_than_
         FD10_TUNED_GAINS,
         gain_sweep,
         matched_speedups,
+        SWEEP_GRIDS,
         sweep_table,
+        THESIS_2110_TUNED_GAINS,
     )
 
     cases = default_cases()
-    for name in ('fd10', 'fd10_thesis_model'):
-        points = gain_sweep(cases[name], jobs=os.cpu_count() or 1, quiet=True)
+    for name, grid in SWEEP_GRIDS.items():
+        points = gain_sweep(cases[name], grid, jobs=os.cpu_count() or 1, quiet=True)
         print('\n' + sweep_table(name, points))
         best = best_points(points)
+        speedup = {law: best['pd'].settling_time_s / best[law].settling_time_s
+                   for law in ('usde', 'adaptive')}
         matched = matched_speedups(points)
-        for law in ('usde', 'adaptive'):
-            assert best['pd'].settling_time_s / best[law].settling_time_s < 1.1, (name, law)
-        # at no gain on the grid do both laws reach 2x over pd
+        if name == 'fd10_thesis_2110':
+            assert speedup['adaptive'] > 2.0 and speedup['usde'] < 2.0
+            _assert_tuned_gains(best, THESIS_2110_TUNED_GAINS)
+            continue
+        assert max(speedup.values()) < 1.1, name
         assert matched['adaptive'][0] < 1.5, name
         if name == 'fd10':
-            for law, gains in FD10_TUNED_GAINS.items():
-                point = best[law]
-                assert (point.alpha, point.beta, point.lowpass_hz) == (
-                    gains['alpha'], gains['beta'], gains['measurement_lowpass_hz']), law
-                assert point.filter_time_constant_s == gains.get('filter_time_constant_s')
+            _assert_tuned_gains(best, FD10_TUNED_GAINS)
+
+
+def _assert_tuned_gains(best: dict, tuned: dict) -> None:
+    for law, gains in tuned.items():
+        point = best[law]
+        assert (point.alpha, point.beta, point.lowpass_hz) == (
+            gains['alpha'], gains['beta'], gains['measurement_lowpass_hz']), law
+        assert point.filter_time_constant_s == gains.get('filter_time_constant_s'), law
+
+
+def test_fd10_thesis_2110_adaptive_settles_over_twice_as_fast_as_pd(results: dict) -> None:
+    """Ch. 5 and Ch. 6 as printed on the FD K = 10 beam: the (2.110) model (b1 = 9.64, 62x
+    the beam's) in the controller, the thesis gains, no low-pass. Every law is stable at
+    the thesis gains (at 1/62 of the designed loop gain the spillover stays damped);
+    adaptive settles more than 2x faster than pd, USDE faster than pd but not 2x."""
+    case = results['fd10_thesis_2110']
+    settle = {label: figures['settling_time_s'] for label, figures in case.figures.items()}
+    ratios = speed_ratios(case, 'pd (Ch. 6 gains)', ['adaptive'])
+    ratios.update(speed_ratios(case, 'pd', ['usde', 'usde_eso', 'usde_rbfnn']))
+    print('\nfd10_thesis_2110: ' + ', '.join(f'{k} {v:.2f} s' for k, v in settle.items()))
+    print('speed-up over pd (Ch. 6 gains for adaptive): ' + ', '.join(
+        f'{k} {v:.2f}x' for k, v in ratios.items()) + ' (target 2x; thesis about 2.5x for '
+        'adaptive)')
+    stiffness, damping = case.figures['adaptive']['final_parameters']
+    print(f'adaptive Theta_hat ends at ({stiffness:.1f}, {damping:.1f}): it absorbs the 62x '
+          'input-gain error')
+    assert all(math.isfinite(value) for value in settle.values())
+    assert ratios['adaptive'] >= 2.0
+    assert 1.0 < ratios['usde'] < 2.0
+    assert settle['pd'] < 0.5 * settle['none']
+    for figures in case.figures.values():
+        assert figures['saturated_fraction'] == 0.0
 
 
 def test_fd10_tuned_laws_settle_within_the_limits(results: dict) -> None:
@@ -236,3 +278,18 @@ def test_thesis_two_mode_model_is_unstable_at_the_thesis_gains() -> None:
     # low gains with Ch. 4's mode-2 damping are stable; with (2.112)'s c2 = 1.62 not even those
     assert thesis_two_mode_rightmost_pole(2.0, 5.0, THESIS_MODE2_DAMPING[1]).real < 0.0
     assert thesis_two_mode_rightmost_pole(2.0, 5.0, THESIS_MODE2_DAMPING[0]).real > 0.0
+
+
+def test_fd10_thesis_2110_tuned_pd_is_as_fast_as_usde_at_its_own_gains(results: dict) -> None:
+    """Each law at its own fastest gains: adaptive beats the best pd by over 2x, usde does
+    not; pd at the gains of usde or adaptive (the same law without compensation) is over 2x
+    slower than either. What the README reports as the three ways of reading the target."""
+    figures = results['fd10_thesis_2110_tuned'].figures
+    settle = {label.split(' (')[0]: f['settling_time_s'] for label, f in figures.items()}
+    print('\nfd10_thesis_2110_tuned: ' + ', '.join(f'{k} {v:.3f} s' for k, v in settle.items()))
+    assert settle['pd'] / settle['adaptive'] > 2.0
+    assert settle['pd'] / settle['usde'] < 1.0
+    assert settle["pd at usde's gains"] / settle['usde'] > 2.0
+    assert settle["pd at adaptive's gains"] / settle['adaptive'] > 2.0
+    for f in figures.values():
+        assert f['saturated_fraction'] == 0.0

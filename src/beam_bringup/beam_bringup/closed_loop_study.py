@@ -34,6 +34,16 @@ runs, exact to 1e-12, see ``tests/nodes/test_controller_node.py``). Cases:
     the controller design of their FD K = 10 runs. The FD beam's own first mode has
     omega1^2 = 1508 1/s^2 and 2 zeta1 omega1 = 0.766 1/s; the Galerkin model of ``fd10``
     has 1533.5 and 0.779, the thesis's 1600 and 0.83.
+``fd10_thesis_2110``
+    The FD K = 10 beam with the one-mode model Ch. 5 and Ch. 6 retain, (2.110) as printed:
+    k1 = 1532.98 1/s^2, c1 = 1.62 1/s and b1 = 9.64 m/(s^2 V) (with the sign of the beam's
+    own b1, i.e. its patch polarity), the thesis's gains and kf, no low-pass. The beam's
+    first mode has b1 = -0.156: the controller's input gain is 62x too large, so every law
+    runs at about 1/62 of its designed loop gain.
+``fd10_thesis_2110_tuned``
+    ``fd10_thesis_2110`` with pd, usde and adaptive each at its fastest gains of the sweep,
+    and pd at the gains of usde and of adaptive (PD as the thesis defines it: the same law
+    without its compensation).
 ``fd10_model_plus20``, ``fd10_model_minus20``
     ``fd10`` with the controller's k1 and c1 20 % high and 20 % low: robustness to the
     model error the USDE is there to compensate.
@@ -92,12 +102,23 @@ FD10_TUNED_GAINS = {
                  'forgetting_rate_1ps': 0.1},
 }
 """Each law's fastest-settling gains on ``fd10`` in :func:`gain_sweep`'s grid (the slow test
-``test_gain_sweep_finds_no_2x`` checks they are the sweep's best)."""
+``test_gain_sweep_best_against_best`` checks they are the sweep's best)."""
+
+THESIS_2110_TUNED_GAINS = {
+    'pd': {'alpha': 120.0, 'beta': 300.0, 'measurement_lowpass_hz': 0.0},
+    'usde': {'alpha': 20.0, 'beta': 20.0, 'measurement_lowpass_hz': 60.0,
+             'filter_time_constant_s': 0.0007},
+    'adaptive': {'alpha': 5.0, 'beta': 300.0, 'measurement_lowpass_hz': 30.0,
+                 'filter_time_constant_s': 0.001, 'adaptation_gain': (1e11, 1e8),
+                 'forgetting_rate_1ps': 0.1},
+}
+"""The same for ``fd10_thesis_2110`` (:data:`THESIS_2110_GRID`)."""
 
 
 def _gains_text(gains: dict) -> str:
+    cutoff = gains['measurement_lowpass_hz']
     parts = [f"alpha {gains['alpha']:g}, beta {gains['beta']:g}",
-             f"{gains['measurement_lowpass_hz']:g} Hz"]
+             f'{cutoff:g} Hz' if cutoff > 0.0 else 'no low-pass']
     if 'filter_time_constant_s' in gains:
         parts.append(f"kf {gains['filter_time_constant_s']:g}")
     return ', '.join(parts)
@@ -218,6 +239,36 @@ def default_cases() -> dict[str, ClosedLoopCase]:
             ('usde', 'usde', fd_gains, ''),
             ('adaptive', 'adaptive', dict(fd_gains, filter_time_constant_s=0.03),
              'about 2 s'),
+        ]), 15.0))
+    thesis_2110 = NominalModel(stiffness=1532.98, damping=1.62,
+                               input_gain=math.copysign(9.64, fd_model.input_gain))
+    cases.append(ClosedLoopCase(
+        'fd10_thesis_2110', "FD K = 10 with the thesis's (2.110) model (b1 = 9.64) in the "
+        'controller and the thesis gains, no low-pass: Ch. 5 and Ch. 6 as printed',
+        fd_plant, _laws(thesis_2110, [
+            ('none', 'none', {}, 'about 15 s'),
+            ('pd', 'pd', CH5_GAINS, ''),
+            ('usde', 'usde', CH5_GAINS, 'smoother than PD, no overshoot'),
+            ('usde_eso', 'usde_eso', CH5_GAINS, ''),
+            ('usde_rbfnn', 'usde_rbfnn', CH5_GAINS, ''),
+            ('pd (Ch. 6 gains)', 'pd', CH6_GAINS, 'about 5 s'),
+            ('adaptive', 'adaptive', CH6_GAINS, 'about 2 s'),
+        ]), 15.0))
+    pd_at = {law: {key: THESIS_2110_TUNED_GAINS[law][key]
+                   for key in ('alpha', 'beta', 'measurement_lowpass_hz')}
+             for law in ('usde', 'adaptive')}
+    cases.append(ClosedLoopCase(
+        'fd10_thesis_2110_tuned', 'fd10_thesis_2110 with each law at its fastest gains of the '
+        'sweep, and pd at the gains of usde and of adaptive', fd_plant, _laws(thesis_2110, [
+            (f"pd ({_gains_text(THESIS_2110_TUNED_GAINS['pd'])})", 'pd',
+             THESIS_2110_TUNED_GAINS['pd'], ''),
+            (f"usde ({_gains_text(THESIS_2110_TUNED_GAINS['usde'])})", 'usde',
+             THESIS_2110_TUNED_GAINS['usde'], ''),
+            (f"pd at usde's gains ({_gains_text(pd_at['usde'])})", 'pd', pd_at['usde'], ''),
+            (f"adaptive ({_gains_text(THESIS_2110_TUNED_GAINS['adaptive'])})", 'adaptive',
+             THESIS_2110_TUNED_GAINS['adaptive'], ''),
+            (f"pd at adaptive's gains ({_gains_text(pd_at['adaptive'])})", 'pd',
+             pd_at['adaptive'], ''),
         ]), 15.0))
     for scale, tag in ((1.0 + (1.0 - MISMATCH), 'plus20'), (MISMATCH, 'minus20')):
         model = NominalModel(stiffness=scale * fd_model.stiffness,
@@ -427,22 +478,40 @@ SPILLOVER_GAINS = ((20.0, 100.0), (120.0, 20.0), (2.0, 5.0), (3.0, 7.0), (5.0, 2
 SPILLOVER_LOWPASS_HZ = (0.0, 15.0)
 
 
-SWEEP_CASES = ('fd10', 'fd10_thesis_model')
-"""The cases :func:`gain_sweep` runs by default (``--sweep``)."""
+@dataclass(frozen=True)
+class SweepGrid:
+    """What :func:`gain_sweep` runs: (alpha, beta) pairs [1/s], measurement low-pass
+    cut-offs [Hz] (0 = none), kf [s] per law (None: the law has none), and the simulated
+    time of each run [s]."""
 
-SWEEP_GAINS = tuple((alpha, beta) for alpha in (5.0, 10.0, 20.0, 30.0, 40.0)
-                    for beta in (5.0, 10.0, 20.0, 30.0, 40.0, 60.0))
-"""(alpha, beta) [1/s] of the sweep, from below the fd10 case's (5, 20) to past the
-spillover limit (pd settles fastest inside the grid, at (30, 40) with 25 Hz)."""
+    gains: tuple[tuple[float, float], ...]
+    lowpass_hz: tuple[float, ...]
+    filters: dict[str, tuple[float | None, ...]]
+    duration_s: float = 6.0
 
-SWEEP_LOWPASS_HZ = (10.0, 15.0, 20.0, 25.0, 30.0)
-"""Measurement low-pass cut-offs of the sweep [Hz] (none is unstable at every gain)."""
 
-SWEEP_FILTER_S = {'pd': (None,), 'usde': (0.1, 0.05, 0.03), 'adaptive': (0.1, 0.05, 0.03)}
-"""kf [s] per law (None: the law has none). kf = 0.01 diverges at every swept gain."""
+MATCHED_GRID = SweepGrid(
+    gains=tuple((alpha, beta) for alpha in (5.0, 10.0, 20.0, 30.0, 40.0)
+                for beta in (5.0, 10.0, 20.0, 30.0, 40.0, 60.0)),
+    lowpass_hz=(10.0, 15.0, 20.0, 25.0, 30.0),
+    filters={'pd': (None,), 'usde': (0.1, 0.05, 0.03), 'adaptive': (0.1, 0.05, 0.03)})
+"""For a controller model of the right input gain: from below the fd10 case's (5, 20) to
+past the spillover limit (pd settles fastest inside the grid, at (30, 40) with 25 Hz); no
+low-pass is unstable at every gain, and kf = 0.01 diverges at every swept gain."""
 
-SWEEP_DURATION_S = 6.0
-"""Simulated time of each sweep run [s]."""
+THESIS_2110_GRID = SweepGrid(
+    gains=tuple((alpha, beta) for alpha in (5.0, 10.0, 20.0, 50.0, 120.0)
+                for beta in (5.0, 20.0, 50.0, 100.0, 300.0)),
+    lowpass_hz=(0.0, 15.0, 30.0, 60.0),
+    filters={'pd': (None,), 'usde': (0.002, 0.001, 0.0007),
+             'adaptive': (0.002, 0.001, 0.0005)},
+    duration_s=10.0)
+"""For ``fd10_thesis_2110``, whose controller runs at 1/62 of its loop gain: the thesis's
+gains and kf inside a grid around them."""
+
+SWEEP_GRIDS = {'fd10': MATCHED_GRID, 'fd10_thesis_model': MATCHED_GRID,
+               'fd10_thesis_2110': THESIS_2110_GRID}
+"""The cases ``--sweep`` runs, and their grids."""
 
 
 @dataclass(frozen=True)
@@ -493,13 +562,10 @@ def _sweep_run(job: tuple[PlantConfig, ControllerSettings, float]) -> tuple[floa
     return _settle_or_stop(*job)
 
 
-def gain_sweep(case: ClosedLoopCase, gains: Sequence[tuple[float, float]] = SWEEP_GAINS,
-               lowpass_hz: Sequence[float] = SWEEP_LOWPASS_HZ,
-               filters: dict[str, Sequence[float | None]] | None = None,
-               duration_s: float = SWEEP_DURATION_S, jobs: int = 1, quiet: bool = False
-               ) -> list[SweepPoint]:
-    """Every law of ``filters`` ('pd', 'usde', 'adaptive' by default) at every (alpha,
-    beta), low-pass and kf on the plant and controller model of ``case``.
+def gain_sweep(case: ClosedLoopCase, grid: SweepGrid = MATCHED_GRID, jobs: int = 1,
+               quiet: bool = False) -> list[SweepPoint]:
+    """Every law of ``grid.filters`` at every (alpha, beta), low-pass and kf of ``grid``, on
+    the plant and controller model of ``case``.
 
     The adaptive law keeps the Gamma and l of ``case``'s adaptive run (Ch. 6's); the others
     their defaults. ``jobs`` > 1 spreads the runs over that many processes (same results).
@@ -508,27 +574,26 @@ def gain_sweep(case: ClosedLoopCase, gains: Sequence[tuple[float, float]] = SWEE
     """
     from concurrent.futures import ProcessPoolExecutor
 
-    filters = SWEEP_FILTER_S if filters is None else filters
     base = {law.settings.law: law.settings for law in case.laws}
     model = next(iter(base.values())).model
-    grid = [(law, float(alpha), float(beta), float(cutoff), kf)
-            for alpha, beta in gains for cutoff in lowpass_hz
-            for law, kfs in filters.items() for kf in kfs]
+    runs = [(law, float(alpha), float(beta), float(cutoff), kf)
+            for alpha, beta in grid.gains for cutoff in grid.lowpass_hz
+            for law, kfs in grid.filters.items() for kf in kfs]
     work = []
-    for law, alpha, beta, cutoff, kf in grid:
+    for law, alpha, beta, cutoff, kf in runs:
         settings = base.get(law, ControllerSettings(law=law, model=model)).replace(
             alpha=alpha, beta=beta, measurement_lowpass_hz=cutoff)
         if kf is not None:
             settings = settings.replace(filter_time_constant_s=kf)
-        work.append((case.plant, settings, duration_s))
+        work.append((case.plant, settings, grid.duration_s))
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     outcomes = pool.map(_sweep_run, work, chunksize=4) if pool else map(_sweep_run, work)
     points = []
     try:
-        for (law, alpha, beta, cutoff, kf), (settle, peak) in zip(grid, outcomes):
+        for (law, alpha, beta, cutoff, kf), (settle, peak) in zip(runs, outcomes):
             points.append(SweepPoint(law, alpha, beta, cutoff, kf, settle, peak))
             if not quiet:
-                sys.stderr.write(f'\r  sweep {case.name}: {len(points)}/{len(grid)} runs')
+                sys.stderr.write(f'\r  sweep {case.name}: {len(points)}/{len(runs)} runs')
                 sys.stderr.flush()
     finally:
         if pool is not None:
@@ -568,7 +633,26 @@ def matched_speedups(points: Sequence[SweepPoint], reference: str = 'pd'
 def _point_text(point: SweepPoint) -> str:
     kf = '' if point.filter_time_constant_s is None else (
         f', kf {point.filter_time_constant_s:g}')
-    return f'alpha {point.alpha:g}, beta {point.beta:g}, {point.lowpass_hz:g} Hz{kf}'
+    cutoff = f'{point.lowpass_hz:g} Hz' if point.lowpass_hz > 0.0 else 'no low-pass'
+    return f'alpha {point.alpha:g}, beta {point.beta:g}, {cutoff}{kf}'
+
+
+def jointly_faster(points: Sequence[SweepPoint], factor: float = 2.0,
+                   reference: str = 'pd') -> tuple[list[tuple[float, float, float]], int]:
+    """The (alpha, beta, low-pass) at which every other law (at its best kf there) settles
+    at least ``factor`` times faster than ``reference``, and the number of gains at which
+    all laws settle (the ones compared)."""
+    fastest: dict[tuple[float, float, float], dict[str, float]] = {}
+    for point in points:
+        at = fastest.setdefault(point.gains, {})
+        at[point.law] = min(at.get(point.law, math.inf), point.settling_time_s)
+    laws = {point.law for point in points}
+    settled = [gains for gains, at in fastest.items()
+               if set(at) == laws and all(math.isfinite(v) and v > 0.0 for v in at.values())]
+    hits = [gains for gains in settled
+            if all(fastest[gains][reference] >= factor * fastest[gains][law]
+                   for law in laws - {reference})]
+    return hits, len(settled)
 
 
 def sweep_table(name: str, points: Sequence[SweepPoint], reference: str = 'pd') -> str:
@@ -581,20 +665,33 @@ def sweep_table(name: str, points: Sequence[SweepPoint], reference: str = 'pd') 
     lines = [f'{name}: {len(points)} runs, {stable} settled within the run',
              '',
              f'| law | best settling [s] | at | peak abs(u) [V] | best / best {reference} '
-             f'| largest matched speed-up over {reference} | at |',
-             '|---|---|---|---|---|---|---|']
+             f'| {reference} at these gains | largest matched speed-up over {reference} '
+             '| at |',
+             '|---|---|---|---|---|---|---|---|']
+    reference_at = {p.gains: p.settling_time_s for p in points if p.law == reference}
     for law, point in best.items():
         if law == reference:
-            ratio_text, matched_text, where = '1', '', ''
+            ratio_text, same_text, matched_text, where = '1', '', '', ''
         else:
             ratio_text = f'{base / point.settling_time_s:.2f}x'
+            same = reference_at.get(point.gains, math.nan)
+            same_text = ('not settled' if math.isinf(same) else
+                         f'{same:.3f} s ({same / point.settling_time_s:.2f}x)')
             entry = matched.get(law)
             matched_text = '' if entry is None else (
                 f'{entry[0]:.2f}x ({entry[2].settling_time_s:.2f} s against '
                 f'{entry[1].settling_time_s:.2f} s)')
             where = '' if entry is None else _point_text(entry[1])
         lines.append(f'| {law} | {point.settling_time_s:.3f} | {_point_text(point)} | '
-                     f'{point.peak_command_v:.1f} | {ratio_text} | {matched_text} | {where} |')
+                     f'{point.peak_command_v:.1f} | {ratio_text} | {same_text} | '
+                     f'{matched_text} | {where} |')
+    hits, compared = jointly_faster(points, 2.0, reference)
+    others = ' and '.join(law for law in best if law != reference)
+    listed = '; '.join(f'alpha {a:g}, beta {b:g}, ' + (f'{c:g} Hz' if c > 0.0 else 'no low-pass')
+                       for a, b, c in hits[:6])
+    lines += ['', f'{others} both settle at least 2x faster than {reference} at '
+              f'{len(hits)} of the {compared} gains where all settle'
+              + (f': {listed}' + (' ...' if len(hits) > 6 else '') if hits else '')]
     return '\n'.join(lines)
 
 
@@ -677,7 +774,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         'stop')
     parser.add_argument('--sweep', action='store_true',
                         help='run pd, usde and adaptive over a grid of gains on the FD K = 10 '
-                        "cases (or --cases), print each law's best and stop (about 5 min)")
+                        "cases (or --cases), print each law's best and stop (5-8 min)")
     parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                         help='processes for --sweep (default: one per CPU)')
     parser.add_argument('--quiet', action='store_true')
@@ -685,9 +782,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.jobs < 1:
         parser.error(f'--jobs must be >= 1, got {args.jobs}')
     if args.sweep:
-        names = list(SWEEP_CASES) if args.cases == list(cases) else args.cases
+        names = list(SWEEP_GRIDS) if args.cases == list(cases) else args.cases
         for name in names:
-            points = gain_sweep(cases[name], jobs=args.jobs, quiet=args.quiet)
+            points = gain_sweep(cases[name], SWEEP_GRIDS.get(name, MATCHED_GRID),
+                                jobs=args.jobs, quiet=args.quiet)
             print(sweep_table(name, points) + '\n')
             if args.output is not None:
                 args.output.mkdir(parents=True, exist_ok=True)
@@ -714,6 +812,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             ratios = speed_ratios(result, 'none', others)
             print(f'{result.case.name}: settling speed-up over no control: ' + ', '.join(
                 f'{label} {ratio:.2f}x' for label, ratio in ratios.items()))
+        if result.case.name == 'fd10_thesis_2110':
+            ratios = speed_ratios(result, 'pd', ['usde'])
+            ratios.update(speed_ratios(result, 'pd (Ch. 6 gains)', ['adaptive']))
+            print('fd10_thesis_2110: settling speed-up over pd: usde '
+                  f"{ratios['usde']:.2f}x (Ch. 5 gains), adaptive {ratios['adaptive']:.2f}x "
+                  '(over pd with the Ch. 6 gains)')
         if result.case.name in ('fd10', 'fd10_tuned'):
             labels = {label.split(' ')[0]: label for label in result.figures}
             ratios = speed_ratios(result, labels['pd'], [labels['usde'], labels['adaptive']])
