@@ -28,6 +28,8 @@ setup(
             'run = beam_bringup.run:main',
             'null_controller = beam_bringup.null_controller_node:main',
             'record = beam_bringup.recorder:main',
+            'compare_runs = beam_bringup.compare:main',
+            'closed_loop_study = beam_bringup.closed_loop_study:main',
         ],
     },
 )
