@@ -121,3 +121,35 @@ def test_cli_writes_the_figure_and_refuses_a_missing_bag(bags: dict, tmp_path: P
     assert 'no bag at' in capsys.readouterr().err
     assert main([str(bags['pd'][0]), '--labels', 'a', 'b']) == 2
     assert '2 labels for 1 bags' in capsys.readouterr().err
+
+
+def test_estimates_table_holds_the_final_relative_errors(bags: dict, tmp_path: Path) -> None:
+    """A run with the simulated truth and a one-mode estimator recorded gets a row in the
+    estimates table: the final Theta against 2 zeta omega and omega^2 of the truth."""
+    path = bags['usde'][0]
+    # a second bag with the truth and the estimates only (no controller)
+    writer = BagWriter(tmp_path / 'estimates')
+    for topic in (contracts.MEASUREMENT, contracts.TRUE_MODAL, contracts.ONE_MODE_PARAMETERS):
+        writer.add_topic(topic.name, topic.type_name)
+    omega, zeta = 39.1533, 0.0207
+    modal = SerializedJointStateWriter(contracts.TRUE_MODAL, ['mode1'], 1, 1)
+    writer.write(contracts.TRUE_MODAL.name, 0, modal(0, (omega,), (zeta,), (9.64,)))
+    measurement = SerializedJointStateWriter(contracts.MEASUREMENT,
+                                             contracts.MEASUREMENT.channel_names, 0, 0)
+    parameters = SerializedJointStateWriter(contracts.ONE_MODE_PARAMETERS,
+                                            contracts.ONE_MODE_PARAMETERS.channel_names, 0, 0)
+    theta = (1.01 * 2 * zeta * omega, 0.999 * omega ** 2, 1.0, 0.0)
+    for k in range(10):
+        stamp = k * 1_250_000
+        writer.write(contracts.MEASUREMENT.name, stamp, measurement(stamp, (0.01, 0.0, 0.0)))
+        writer.write(contracts.ONE_MODE_PARAMETERS.name, stamp, parameters(stamp, theta))
+    writer.close()
+    rows, _ = compare_runs([path, tmp_path / 'estimates'], ['usde', 'estimator'])
+    assert 'control_settling_time_s' not in rows[1]
+    assert rows[1]['one_mode_theta1_rel_error'] == pytest.approx(0.01, rel=1e-12)
+    assert rows[1]['one_mode_theta2_rel_error'] == pytest.approx(-0.001, rel=1e-12)
+    table = format_comparison(rows)
+    print('\n' + table)
+    assert '| run | one_mode_theta1 rel. error | one_mode_theta2 rel. error |' in table
+    assert '| estimator | +1.00e-02 | -1.00e-03 |' in table
+    assert '| usde | usde |' in table           # the closed-loop table keeps the other run
