@@ -14,6 +14,7 @@ import subprocess
 import sys
 
 from beam_bringup.analysis import load_run
+from beam_bringup.compare import compare_runs
 from beam_bringup.run import find_scenario, load_scenario
 from beam_control.closed_loop import simulate_closed_loop
 from beam_control.controller_node import PARAMETERS, settings_from_parameters
@@ -73,6 +74,10 @@ def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) 
     limits = controller.settings.limits
     assert np.all(commands.values[:, 0] >= limits.voltage_min_v)
     assert np.all(commands.values[:, 0] <= limits.voltage_max_v)
+    # the comparison tool reads the same bag: the law from the controller's diagnostics
+    (row,), _ = compare_runs([out])
+    assert row['law'] == law
+    assert row['control_settling_time_s'] == summary['control_settling_time_s']
 
 
 def test_realtime_scenario_keeps_count_of_every_sample(tmp_path: Path) -> None:
