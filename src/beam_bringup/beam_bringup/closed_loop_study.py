@@ -115,13 +115,18 @@ THESIS_2110_TUNED_GAINS = {
 """The same for ``fd10_thesis_2110`` (:data:`THESIS_2110_GRID`)."""
 
 
+def _gains_label(alpha: float, beta: float, lowpass_hz: float,
+                 filter_time_constant_s: float | None = None) -> str:
+    """'alpha A, beta B, F Hz[, kf K]' ('no low-pass' for F = 0), as tables and labels
+    print a law's gains."""
+    cutoff = f'{lowpass_hz:g} Hz' if lowpass_hz > 0.0 else 'no low-pass'
+    kf = '' if filter_time_constant_s is None else f', kf {filter_time_constant_s:g}'
+    return f'alpha {alpha:g}, beta {beta:g}, {cutoff}{kf}'
+
+
 def _gains_text(gains: dict) -> str:
-    cutoff = gains['measurement_lowpass_hz']
-    parts = [f"alpha {gains['alpha']:g}, beta {gains['beta']:g}",
-             f'{cutoff:g} Hz' if cutoff > 0.0 else 'no low-pass']
-    if 'filter_time_constant_s' in gains:
-        parts.append(f"kf {gains['filter_time_constant_s']:g}")
-    return ', '.join(parts)
+    return _gains_label(gains['alpha'], gains['beta'], gains['measurement_lowpass_hz'],
+                        gains.get('filter_time_constant_s'))
 
 
 @dataclass(frozen=True)
@@ -362,7 +367,6 @@ def pd_loop_spectral_radius(plant: PlantConfig, settings: ControllerSettings) ->
     Its closed-loop map is built column by column from one step of that recursion; the loop
     is stable iff the radius is below 1, and -ln(radius) f_s is the slowest decay rate.
     """
-    import numpy as np
     from scipy.linalg import expm
     from scipy.signal import butter
 
@@ -439,8 +443,6 @@ def thesis_two_mode_rightmost_pole(alpha: float, beta: float, damping_mode2: flo
     ``damping_mode2`` is c2 of mode 2 (1.62 in (2.112), 2 zeta2 omega2 = 63.8 with Ch. 4's
     zeta2 = 0.13). A positive real part: the thesis's own model is unstable at those gains.
     """
-    import numpy as np
-
     (k1, k2), (b1, b2), (w1, w2) = (THESIS_TWO_MODE['stiffness'],
                                     THESIS_TWO_MODE['input_gain'], THESIS_TWO_MODE['output'])
     c1 = THESIS_TWO_MODE['damping_mode1']
@@ -631,10 +633,8 @@ def matched_speedups(points: Sequence[SweepPoint], reference: str = 'pd'
 
 
 def _point_text(point: SweepPoint) -> str:
-    kf = '' if point.filter_time_constant_s is None else (
-        f', kf {point.filter_time_constant_s:g}')
-    cutoff = f'{point.lowpass_hz:g} Hz' if point.lowpass_hz > 0.0 else 'no low-pass'
-    return f'alpha {point.alpha:g}, beta {point.beta:g}, {cutoff}{kf}'
+    return _gains_label(point.alpha, point.beta, point.lowpass_hz,
+                        point.filter_time_constant_s)
 
 
 def jointly_faster(points: Sequence[SweepPoint], factor: float = 2.0,
@@ -687,8 +687,7 @@ def sweep_table(name: str, points: Sequence[SweepPoint], reference: str = 'pd') 
                      f'{matched_text} | {where} |')
     hits, compared = jointly_faster(points, 2.0, reference)
     others = ' and '.join(law for law in best if law != reference)
-    listed = '; '.join(f'alpha {a:g}, beta {b:g}, ' + (f'{c:g} Hz' if c > 0.0 else 'no low-pass')
-                       for a, b, c in hits[:6])
+    listed = '; '.join(_gains_label(*gains) for gains in hits[:6])
     lines += ['', f'{others} both settle at least 2x faster than {reference} at '
               f'{len(hits)} of the {compared} gains where all settle'
               + (f': {listed}' + (' ...' if len(hits) > 6 else '') if hits else '')]
@@ -774,7 +773,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         'stop')
     parser.add_argument('--sweep', action='store_true',
                         help='run pd, usde and adaptive over a grid of gains on the FD K = 10 '
-                        "cases (or --cases), print each law's best and stop (5-8 min)")
+                        "cases (or --cases), print each law's best and stop (about 5 min)")
     parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                         help='processes for --sweep (default: one per CPU)')
     parser.add_argument('--quiet', action='store_true')
