@@ -1,7 +1,7 @@
 """Rewrite the generated tables of README.md from the code (topics, plant parameters).
 
 Run: ``.venv/bin/python scripts/update_readme_tables.py``. tests/test_readme.py and
-tests/msgs/test_contracts.py fail when the README and the code disagree.
+tests/beam_msgs_py/test_contracts.py fail when the README and the code disagree.
 """
 
 from __future__ import annotations

@@ -60,7 +60,10 @@ def colcon_install(colcon_workspace: ColconWorkspace) -> Path:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark every test that uses the colcon build as ``colcon``."""
+    """Mark the tests that use the colcon build ``colcon``, in-process node tests ``node``."""
     for item in items:
-        if {'colcon_workspace', 'colcon_install'} & set(getattr(item, 'fixturenames', ())):
+        fixtures = set(getattr(item, 'fixturenames', ()))
+        if {'colcon_workspace', 'colcon_install'} & fixtures:
             item.add_marker(pytest.mark.colcon)
+        if 'ros_context' in fixtures and item.get_closest_marker('graph') is None:
+            item.add_marker(pytest.mark.node)

@@ -2,7 +2,7 @@
 
 The tip is released from 0.01 m and each law runs through
 :func:`beam_control.closed_loop.simulate_closed_loop` (the same code the controller node
-runs, exact to 1e-12, see ``tests/nodes/test_controller_node.py``). Cases:
+runs, exact to 1e-12, see ``tests/beam_control/test_controller_node.py``). Cases:
 
 ``one_mode``
     The (2.110) one-mode plant with a matched disturbance (0.2 V step from 0.1 s plus a

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from beam_msgs_py import contracts
 from rclpy.qos import HistoryPolicy, QoSProfile
+
+from beam_msgs_py import contracts
 
 
 def test_depth_only() -> None:

@@ -11,9 +11,6 @@ import math
 import time
 from typing import Any
 
-from beam_control.closed_loop import simulate_closed_loop
-from beam_control.controller_node import ControllerNode, settings_from_parameters
-from beam_control.controllers import VibrationController
 from beam_msgs_py import contracts
 from beam_plant.plant import PlantSimulation
 from beam_plant.plant_node import PlantNode
@@ -24,6 +21,10 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from beam_control.closed_loop import simulate_closed_loop
+from beam_control.controller_node import ControllerNode, settings_from_parameters
+from beam_control.controllers import VibrationController
 
 RATE_HZ = 800.0
 PERIOD_NS = int(round(1e9 / RATE_HZ))

@@ -6,6 +6,18 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
+from beam_msgs_py import contracts
+from beam_msgs_py.serialized_writer import joint_state_writer
+from beam_plant.plant_node import PlantNode
+from conftest import spin_until
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+
 from beam_estimation.differentiator_node import DifferentiatorNode, make_differentiator
 from beam_estimation.differentiator_node import PARAMETERS as DIFF_PARAMETERS
 from beam_estimation.estimator_node import all_finite
@@ -18,17 +30,6 @@ from beam_estimation.unknown_dynamics_node import (
     UnknownDynamicsEstimatorNode,
 )
 from beam_estimation.unknown_dynamics_node import PARAMETERS as UD_PARAMETERS
-from beam_msgs_py import contracts
-from beam_msgs_py.serialized_writer import joint_state_writer
-from beam_plant.plant_node import PlantNode
-from conftest import spin_until
-import numpy as np
-from numpy.testing import assert_allclose
-import pytest
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 
 RATE_HZ = 800.0
 SAMPLES = 1200

@@ -13,9 +13,6 @@ from pathlib import Path
 import subprocess
 import sys
 
-from beam_bringup.analysis import load_run
-from beam_bringup.compare import compare_runs
-from beam_bringup.run import find_scenario, load_scenario
 from beam_control.closed_loop import simulate_closed_loop
 from beam_control.controller_node import PARAMETERS, settings_from_parameters
 from beam_control.controllers import VibrationController
@@ -24,6 +21,10 @@ from beam_plant.plant import PlantConfig, PlantSimulation
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+
+from beam_bringup.analysis import load_run
+from beam_bringup.compare import compare_runs
+from beam_bringup.run import find_scenario, load_scenario
 
 pytestmark = pytest.mark.graph
 REPO = Path(__file__).resolve().parents[2]

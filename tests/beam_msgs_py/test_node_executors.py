@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from beam_control.controller_node import ControllerNode
 from beam_estimation.differentiator_node import DifferentiatorNode
+from beam_plant.plant_node import PlantNode
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
 from beam_msgs_py import contracts
 from beam_msgs_py.static_executor import (
     check_executor_name,
@@ -11,10 +16,6 @@ from beam_msgs_py.static_executor import (
     make_executor,
     StaticExecutor,
 )
-from beam_plant.plant_node import PlantNode
-import pytest
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 
 
 def test_executor_names(ros_context: object) -> None:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from beam_msgs_py import contracts
 from beam_msgs_py.static_executor import StaticExecutor
-from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
-from beam_plant.plant_node import PlantNode
 from conftest import spin_until
 import numpy as np
 from numpy.testing import assert_allclose
@@ -14,6 +12,9 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
+from beam_plant.plant_node import PlantNode
 
 
 def feedback_law(index: int, tip_m: float) -> float:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from beam_msgs_py import contracts
 import numpy as np
 from numpy.testing import assert_array_equal
 import pytest
@@ -12,6 +11,8 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
+
+from beam_msgs_py import contracts
 
 README = Path(__file__).resolve().parents[2] / 'README.md'
 
@@ -69,7 +70,7 @@ def test_qos_choices() -> None:
 def test_rosbags_and_rclpy_agree_on_the_wire_format() -> None:
     # rosbags encodes, rclpy decodes, and decode() works on both message flavours. (rclpy's
     # serialize_message pads its buffer with stray bytes that rosbags refuses; the DDS wire
-    # copy that the recorder stores has none, see tests/graph.)
+    # copy that the recorder stores has none, see tests/beam_bringup/test_closed_loop_graph.py.)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     cls = typestore.types
     stamp = cls['builtin_interfaces/msg/Time'](sec=0, nanosec=8_750_000)

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from beam_bringup.closed_loop_study import (
     default_cases,
     format_table,
     run_case,
     speed_ratios,
 )
-import pytest
 
 
 @pytest.fixture(scope='module')

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from beam_control.excitation import Excitation
-from beam_control.excitation_node import ExcitationNode
 from beam_msgs_py import contracts
 from conftest import spin_until
 import numpy as np
@@ -14,6 +12,9 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from beam_control.excitation import Excitation
+from beam_control.excitation_node import ExcitationNode
 
 
 class Bench(Node):

@@ -3,6 +3,15 @@ DDS and rosbags too, and the publish path for them."""
 
 from __future__ import annotations
 
+from conftest import spin_until
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
 from beam_msgs_py import contracts
 from beam_msgs_py.serialized_writer import (
     bytes_publisher,
@@ -14,14 +23,6 @@ from beam_msgs_py.serialized_writer import (
     SerializedJointStateWriter,
     TopicReader,
 )
-from conftest import spin_until
-import numpy as np
-import pytest
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.serialization import deserialize_message, serialize_message
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 
 
 @pytest.mark.parametrize('layout', [(['a/mode1', 'a/mode2'], 2, 2), (['x1', 'x2', 'x3'], 0, 0),

@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from beam_bringup.closed_loop_study import default_cases
-from beam_bringup.compare import compare_runs, format_comparison, main
-from beam_bringup.recorder import BagWriter
+from beam_control.closed_loop import ClosedLoopRun, simulate_closed_loop
+from beam_control.controllers import VibrationController
+from beam_control.metrics import summarise_closed_loop
 from beam_msgs_py import contracts
 from beam_msgs_py.serialized_writer import SerializedJointStateWriter
 from beam_plant.plant import PlantSimulation
@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 from rosbags.typesys import get_typestore, Stores
 
-from beam_control.closed_loop import ClosedLoopRun, simulate_closed_loop
-from beam_control.controllers import VibrationController
-from beam_control.metrics import summarise_closed_loop
+from beam_bringup.closed_loop_study import default_cases
+from beam_bringup.compare import compare_runs, format_comparison, main
+from beam_bringup.recorder import BagWriter
 
 SAMPLES = 1200
 

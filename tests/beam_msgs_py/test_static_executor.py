@@ -5,12 +5,13 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-from beam_msgs_py.static_executor import StaticExecutor
 import pytest
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64
+
+from beam_msgs_py.static_executor import StaticExecutor
 
 
 def spin_until(executor: StaticExecutor, condition: Callable[[], bool],
@@ -135,8 +136,9 @@ def test_wake_period_takes_a_burst_in_one_wake_up(ros_context: object) -> None:
 def test_internals_present_and_fallback(ros_context: object, monkeypatch) -> None:
     """This rclpy has every internal the executor uses; without one, make_executor warns and
     gives rclpy's SingleThreadedExecutor instead of failing in the middle of a run."""
-    from beam_msgs_py import static_executor
     from rclpy.executors import SingleThreadedExecutor
+
+    from beam_msgs_py import static_executor
     executor = StaticExecutor(context=ros_context)
     assert executor.missing_internals() == []
     executor.shutdown()
