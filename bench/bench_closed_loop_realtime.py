@@ -57,7 +57,7 @@ PLANTS = {
            ['-p', 'law:=pd', '-p', 'model_stiffness_per_s2:=1533.53',
             '-p', 'model_damping_per_s:=0.7787', '-p', 'model_input_gain:=-0.15985',
             '-p', 'alpha:=5.0', '-p', 'beta:=20.0', '-p', 'measurement_lowpass_hz:=15.0']),
-    'one_mode': (['-p', 'model:=one_mode_2_110'],
+    'one_mode': (['-p', 'model:=thesis_one_mode'],
                  ['-p', 'law:=usde', '-p', 'model_stiffness_per_s2:=1226.384',
                   '-p', 'model_damping_per_s:=1.296', '-p', 'model_input_gain:=9.64']),
 }

@@ -54,7 +54,7 @@ WARMUP_SAMPLES = 200
 def record_signal(samples: int) -> tuple[np.ndarray, np.ndarray]:
     """Tip [m] and applied voltage [V] of a closed-loop 'usde' run on (2.110)."""
     plant = PlantSimulation(PlantConfig(
-        model='one_mode_2_110', sample_rate_hz=RATE_HZ, tip_noise_std_m=2e-6, noise_seed=3,
+        model='thesis_one_mode', sample_rate_hz=RATE_HZ, tip_noise_std_m=2e-6, noise_seed=3,
         disturbance_sine_amplitude_v=5.0, disturbance_sine_frequency_hz=7.0))
     controller = VibrationController(1.0 / RATE_HZ, settings_for('usde'))
     run = simulate_closed_loop(plant, controller, samples)

@@ -1,6 +1,6 @@
 """Offline throughput: 60 s of 1 kHz samples through every estimator with batch().
 
-The samples come from the io_4_25 preset driven by a 7 Hz square wave (exact ZOH). Each
+The samples come from the thesis_io_two_mode preset driven by a 7 Hz square wave (exact ZOH). Each
 estimator is built as its node builds it (node parameter defaults) and run with batch().
 Target: all of them together in <= 3 s (>= 20x real time). The three multi-mode laws are
 timed each on its own (a node per law) and side by side (one node with
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
                         help='runs of each case; the median is printed (default 1)')
     args = parser.parse_args(argv)
     samples = int(SECONDS * RATE_HZ)
-    sim = PlantSimulation(PlantConfig(model='io_4_25', sample_rate_hz=RATE_HZ))
+    sim = PlantSimulation(PlantConfig(model='thesis_io_two_mode', sample_rate_hz=RATE_HZ))
     k = np.arange(samples)
     measured, _ = sim.batch(np.where(np.sin(2 * np.pi * 7 * k / RATE_HZ) >= 0, 0.1, -0.1))
     y, u = measured[:, 0], measured[:, 2]

@@ -29,7 +29,7 @@ B11 = 9.64
 
 def signals() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(tip [m], held voltage [V], modal x1 [m], modal x2 [m/s]) over 60 s at 1 kHz."""
-    model = make_preset('one_mode_ch3')
+    model = make_preset('ch3_one_mode')
     dt = 1.0 / RATE_HZ
     n = int(DURATION_S * RATE_HZ)
     t = np.arange(n) * dt

@@ -31,7 +31,7 @@ def _data(rate_hz: int, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
     count = int(duration_s * rate_hz) + 1
     k = np.arange(count)
     plant_input = np.where(((7 * k) % rate_hz) * 2 < rate_hz, 0.1, -0.1)
-    y = ExactSimulator(make_preset('io_4_25'), 1.0 / rate_hz).batch(plant_input)[:, 0]
+    y = ExactSimulator(make_preset('thesis_io_two_mode'), 1.0 / rate_hz).batch(plant_input)[:, 0]
     return y, np.concatenate([[0.0], plant_input[:-1]])
 
 

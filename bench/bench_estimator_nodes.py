@@ -63,7 +63,7 @@ def node_factories() -> list[tuple[str, object, list[Parameter]]]:
 
 
 def messages() -> list[object]:
-    sim = PlantSimulation(PlantConfig(model='one_mode_ch3'))
+    sim = PlantSimulation(PlantConfig(model='ch3_one_mode'))
     k = np.arange(SAMPLES)
     commands = np.where(np.sin(2 * np.pi * 7 * k / RATE_HZ) >= 0, 0.5, -0.5)
     measured, _ = sim.batch(commands)

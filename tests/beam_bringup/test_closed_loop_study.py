@@ -211,7 +211,7 @@ def test_gain_sweep_best_against_best() -> None:
         speedup = {law: best['pd'].settling_time_s / best[law].settling_time_s
                    for law in ('usde', 'adaptive')}
         matched = matched_speedups(points)
-        if name == 'fd10_thesis_2110':
+        if name == 'fd10_thesis_one_mode':
             assert speedup['adaptive'] > 2.0 and speedup['usde'] < 2.0
             _assert_tuned_gains(best, THESIS_2110_TUNED_GAINS)
             continue
@@ -229,16 +229,16 @@ def _assert_tuned_gains(best: dict, tuned: dict) -> None:
         assert point.filter_time_constant_s == gains.get('filter_time_constant_s'), law
 
 
-def test_fd10_thesis_2110_adaptive_settles_over_twice_as_fast_as_pd(results: dict) -> None:
+def test_fd10_thesis_one_mode_adaptive_settles_over_twice_as_fast_as_pd(results: dict) -> None:
     """Ch. 5 and Ch. 6 as printed on the FD K = 10 beam: the (2.110) model (b1 = 9.64, 62x
     the beam's) in the controller, the thesis gains, no low-pass. Every law is stable at
     the thesis gains (at 1/62 of the designed loop gain the spillover stays damped);
     adaptive settles more than 2x faster than pd, USDE faster than pd but not 2x."""
-    case = results['fd10_thesis_2110']
+    case = results['fd10_thesis_one_mode']
     settle = {label: figures['settling_time_s'] for label, figures in case.figures.items()}
     ratios = speed_ratios(case, 'pd (Ch. 6 gains)', ['adaptive'])
     ratios.update(speed_ratios(case, 'pd', ['usde', 'usde_eso', 'usde_rbfnn']))
-    print('\nfd10_thesis_2110: ' + ', '.join(f'{k} {v:.2f} s' for k, v in settle.items()))
+    print('\nfd10_thesis_one_mode: ' + ', '.join(f'{k} {v:.2f} s' for k, v in settle.items()))
     print('speed-up over pd (Ch. 6 gains for adaptive): ' + ', '.join(
         f'{k} {v:.2f}x' for k, v in ratios.items()) + ' (target 2x; thesis about 2.5x for '
         'adaptive)')
@@ -281,13 +281,14 @@ def test_thesis_two_mode_model_is_unstable_at_the_thesis_gains() -> None:
     assert thesis_two_mode_rightmost_pole(2.0, 5.0, THESIS_MODE2_DAMPING[0]).real > 0.0
 
 
-def test_fd10_thesis_2110_tuned_pd_is_as_fast_as_usde_at_its_own_gains(results: dict) -> None:
+def test_fd10_thesis_one_mode_tuned_pd_is_as_fast_as_usde_at_its_own_gains(results: dict) -> None:
     """Each law at its own fastest gains: adaptive beats the best pd by over 2x, usde does
     not; pd at the gains of usde or adaptive (the same law without compensation) is over 2x
     slower than either. What the README reports as the three ways of reading the target."""
-    figures = results['fd10_thesis_2110_tuned'].figures
+    figures = results['fd10_thesis_one_mode_tuned'].figures
     settle = {label.split(' (')[0]: f['settling_time_s'] for label, f in figures.items()}
-    print('\nfd10_thesis_2110_tuned: ' + ', '.join(f'{k} {v:.3f} s' for k, v in settle.items()))
+    print('\nfd10_thesis_one_mode_tuned: '
+          + ', '.join(f'{k} {v:.3f} s' for k, v in settle.items()))
     assert settle['pd'] / settle['adaptive'] > 2.0
     assert settle['pd'] / settle['usde'] < 1.0
     assert settle["pd at usde's gains"] / settle['usde'] > 2.0

@@ -13,7 +13,7 @@ import yaml
 pytestmark = pytest.mark.graph
 
 # A run that ends by itself: no controller, so every sample times out quickly.
-SHORT_RUN = ['-p', 'model:=one_mode_2_110', '-p', 'startup_wait_s:=0.0', '-p',
+SHORT_RUN = ['-p', 'model:=thesis_one_mode', '-p', 'startup_wait_s:=0.0', '-p',
              'lockstep_timeout_s:=0.001', '-p', 'duration_s:=0.01']
 
 

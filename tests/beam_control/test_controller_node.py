@@ -31,7 +31,7 @@ PERIOD_NS = int(round(1e9 / RATE_HZ))
 
 # The one-mode scenario: the (2.110) plant with a matched disturbance, the controller's
 # k1 and c1 20 % low.
-ONE_MODE_PLANT = {'model': 'one_mode_2_110', 'disturbance_step_v': 0.2,
+ONE_MODE_PLANT = {'model': 'thesis_one_mode', 'disturbance_step_v': 0.2,
                   'disturbance_step_time_s': 0.1, 'disturbance_sine_amplitude_v': 0.1,
                   'disturbance_sine_frequency_hz': 2.0, 'tip_noise_std_m': 1e-6,
                   'noise_seed': 3}
@@ -142,7 +142,7 @@ def test_saturating_gain_stays_clipped_and_recovers_when_lowered(ros_context: ob
     controller_params = dict(ONE_MODE_CONTROLLER, law='adaptive', alpha=120.0, beta=1e5,
                              voltage_min_v=limits[0], voltage_max_v=limits[1],
                              sample_rate_hz=RATE_HZ, stale_after_samples=4000)
-    plant_params = {'model': 'one_mode_2_110', 'tip_release_m': 0.01}
+    plant_params = {'model': 'thesis_one_mode', 'tip_release_m': 0.01}
     switch_at = 800
     samples = 3200
     lowered: dict[str, Any] = {}

@@ -40,7 +40,7 @@ FIELDS = [f.name for f in dataclasses.fields(ControlBatch)]
 
 
 def one_mode_plant(rate_hz: float = RATE_HZ, **changes: object) -> PlantSimulation:
-    return PlantSimulation(PlantConfig(model='one_mode_2_110', sample_rate_hz=rate_hz,
+    return PlantSimulation(PlantConfig(model='thesis_one_mode', sample_rate_hz=rate_hz,
                                        tip_release_m=0.01, **changes))
 
 
@@ -116,7 +116,7 @@ def test_settings_defaults_and_normalisation() -> None:
 
 
 def test_model_from_the_plants_first_mode() -> None:
-    modal = make_preset('one_mode_2_110').modal_parameters()
+    modal = make_preset('thesis_one_mode').modal_parameters()
     model = one_mode_model_from_modal(modal.natural_frequency[0], modal.damping_ratio[0],
                                       modal.input_gain[0])
     assert_allclose([model.stiffness, model.damping, model.input_gain], [K1, C1, B1],

@@ -139,7 +139,7 @@ def published_matrix(collector: Collector, topics: list[contracts.TopicContract]
 def test_estimator_node_equals_batch_on_plant_samples(ros_context: object, case: str) -> None:
     factory, topics, batch = CASES[case]
     estimator = factory(context=ros_context)
-    collector = run_with_plant(ros_context, [estimator], topics, {'model': 'one_mode_ch3'})
+    collector = run_with_plant(ros_context, [estimator], topics, {'model': 'ch3_one_mode'})
     stamps = np.array([s for s, _ in collector.samples])
     y = np.array([v[0] for _, v in collector.samples])
     u = np.array([v[2] for _, v in collector.samples])
@@ -373,7 +373,7 @@ def test_multi_mode_node_publishes_batch_on_both_topics(ros_context: object) -> 
     count, rate_hz = 300, 1000.0
     k = np.arange(count)
     plant_input = np.where(((7 * k) % 1000) * 2 < 1000, 0.1, -0.1)
-    y = ExactSimulator(make_preset('io_4_25'), 1.0 / rate_hz).batch(plant_input)[:, 0]
+    y = ExactSimulator(make_preset('thesis_io_two_mode'), 1.0 / rate_hz).batch(plant_input)[:, 0]
     u = np.concatenate([[0.0], plant_input[:-1]])
     overrides = {'method': 'adaptive,ls', 'modal_every_n_samples': 3, 'sample_rate_hz': rate_hz}
     estimator = MultiModeEstimatorNode(context=ros_context, parameter_overrides=[

@@ -1,7 +1,7 @@
 """Multi-mode I/O estimation of Ch. 4: regressor (4.2)-(4.8), laws (4.20), (4.26), (4.27),
 extraction (4.9)-(4.11), and the Table 4.1 simulation of Section 4.4.1.
 
-Scenario of Section 4.4.1: the I/O model (4.25) (preset 'io_4_25', from rest), input a
+Scenario of Section 4.4.1: the I/O model (4.25) (preset 'thesis_io_two_mode', from rest), input a
 square wave of amplitude 0.1 at 7 Hz, u(t) = 0.1 sign(sin(2 pi 7 t)) with u = +0.1 on the
 first half period (MATLAB's square()), Lambda = (s + 100)^4, the thesis's gains for all three
 laws in the order of Theta in (4.8), Theta_hat(0) = 0 (not given in the thesis). Estimates are
@@ -10,14 +10,13 @@ read at t = 10 s. Run with ``-s`` for the tables.
 
 import math
 
-from beam_plant.model import LinearBeamModel
-from beam_plant.presets import (
-    IO_4_25_DAMPING_RATIO,
-    IO_4_25_INPUT_GAIN,
-    IO_4_25_NATURAL_FREQUENCY,
-    io_coefficients,
-    make_preset,
+from beam_msgs_py.thesis import (
+    IO_MODEL_DAMPING_RATIO,
+    IO_MODEL_INPUT_GAIN,
+    IO_MODEL_NATURAL_FREQUENCY_RAD_S,
 )
+from beam_plant.model import LinearBeamModel
+from beam_plant.presets import io_coefficients, make_preset
 from beam_plant.simulation import ExactSimulator
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
@@ -44,7 +43,7 @@ POLE = 100.0
 DURATION_S = 10.0
 AMPLITUDE_V = 0.1
 SQUARE_HZ = 7
-TRUE_MODAL = np.array(IO_4_25_NATURAL_FREQUENCY + IO_4_25_DAMPING_RATIO)
+TRUE_MODAL = np.array(IO_MODEL_NATURAL_FREQUENCY_RAD_S + IO_MODEL_DAMPING_RATIO)
 TABLE_4_1 = {    # omega1 [rad/s], omega2 [rad/s], zeta1, zeta2
     'true value': (39.1533, 245.3711, 0.0207, 0.13),
     'gradient': (38.8304, 245.0479, 0.0216, 0.1374),
@@ -81,7 +80,7 @@ def true_theta(model: LinearBeamModel) -> np.ndarray:
 @pytest.fixture(scope='module')
 def table_runs() -> dict[int, dict[str, object]]:
     """The Table 4.1 scenario at 10 kHz and 800 Hz, all three laws with the thesis gains."""
-    model = make_preset('io_4_25')
+    model = make_preset('thesis_io_two_mode')
     runs: dict[int, dict[str, object]] = {}
     for rate in (10000, 800):
         count = int(DURATION_S * rate) + 1
@@ -113,7 +112,7 @@ def describe(output: np.ndarray, estimator: MultiModeEstimator) -> str:
 # ---------------------------------------------------------------------------------------
 
 def test_table_4_1_scenario(table_runs: dict[int, dict[str, object]]) -> None:
-    print('\nTable 4.1 scenario: io_4_25 from rest, u = 0.1 sign(sin(2 pi 7 t)), '
+    print('\nTable 4.1 scenario: thesis_io_two_mode from rest, u = 0.1 sign(sin(2 pi 7 t)), '
           'Lambda = (s + 100)^4, thesis gains, Theta_hat(0) = 0, t = 10 s')
     print(f'{"":26s}{"omega1":>12s}  {"omega2":>12s}  {"zeta1":>12s}  {"zeta2":>12s}')
     for label, row in TABLE_4_1.items():
@@ -131,10 +130,10 @@ def test_table_4_1_scenario(table_runs: dict[int, dict[str, object]]) -> None:
             theirs = '  '.join(f'{v:+9.2e}' for v in relative(
                 TABLE_4_1[LABELS[method]], TRUE_MODAL))
             print(f'  {rate:5d} Hz {LABELS[method]:14s} {ours} | {theirs}')
-    theta = true_theta(make_preset('io_4_25'))
+    theta = true_theta(make_preset('thesis_io_two_mode'))
     for rate in (10000, 800):
         estimator, out = table_runs[rate]['adaptive']
-        print(f'  {rate:5d} Hz adaptive b_bar = {out[-1, B_BAR]} (true {IO_4_25_INPUT_GAIN}), '
+        print(f'  {rate:5d} Hz adaptive b_bar = {out[-1, B_BAR]} (true {IO_MODEL_INPUT_GAIN}), '
               f'Theta_hat rel. error {np.abs(relative(out[-1, :7], theta)).max():.1e}, '
               f'lambda_min(P) = {out[-1, LAMBDA_P]:.3e}')
     for rate in (10000, 800):
@@ -151,12 +150,12 @@ def test_table_4_1_scenario(table_runs: dict[int, dict[str, object]]) -> None:
     assert np.all(np.abs(relative(final[ZETA], TRUE_MODAL[2:])) < 5e-3)
     # Beyond the pass mark: with an exact regressor the law lands far inside it.
     assert np.all(np.abs(relative(final[MODAL], TRUE_MODAL)) < 1e-6)
-    assert_allclose(final[B_BAR], IO_4_25_INPUT_GAIN, rtol=1e-6)
+    assert_allclose(final[B_BAR], IO_MODEL_INPUT_GAIN, rtol=1e-6)
 
 
 def test_output_hold_orders_at_800_hz() -> None:
     """Report: the adaptive law at 800 Hz for each output hold (FOH = order 1)."""
-    model = make_preset('io_4_25')
+    model = make_preset('thesis_io_two_mode')
     rate = 800
     y, u = simulate(model, rate, square_wave(rate, int(DURATION_S * rate) + 1))
     print('\nadaptive law, 800 Hz, t = 10 s, relative errors of omega1, omega2, zeta1, zeta2')
@@ -226,7 +225,7 @@ def reference_regressors(model: LinearBeamModel, n_modes: int, rate_hz: int,
 
 @pytest.fixture(scope='module')
 def identity_data() -> dict[int, tuple[np.ndarray, ...]]:
-    model = make_preset('io_4_25')
+    model = make_preset('thesis_io_two_mode')
     data = {}
     for rate in (10000, 800):
         count = int(2.0 * rate) + 1
@@ -240,7 +239,7 @@ def identity_data() -> dict[int, tuple[np.ndarray, ...]]:
 def test_reference_regression_identity_is_exact(
         identity_data: dict[int, tuple[np.ndarray, ...]]) -> None:
     """With Psi from the continuous filters, y = Theta^T Psi (4.8) holds to round-off."""
-    theta = true_theta(make_preset('io_4_25'))
+    theta = true_theta(make_preset('thesis_io_two_mode'))
     for rate, (y, _, y_reference, psi_reference) in identity_data.items():
         scale = np.abs(y).max()
         assert_allclose(y_reference, y, rtol=0, atol=1e-12 * scale)
@@ -264,7 +263,7 @@ def test_regression_identity_with_sampled_output(
         identity_data: dict[int, tuple[np.ndarray, ...]]) -> None:
     """The residual y - Theta^T Psi = s^4/Lambda y + sum a_i s^i/Lambda y -
     sum b_j s^j/Lambda u of (4.7) with the regressor built from samples only."""
-    theta = true_theta(make_preset('io_4_25'))
+    theta = true_theta(make_preset('thesis_io_two_mode'))
     print('\nresidual |y - Theta^T Psi| / max|y| and worst y-filter error / max|filter|')
     residuals = {}
     for rate, (y, u, _, psi_reference) in identity_data.items():
@@ -334,10 +333,10 @@ def modal_transfer_function(omega: np.ndarray, zeta: np.ndarray, gain: np.ndarra
 
 
 @pytest.mark.parametrize('name, n_modes, gain_rtol', [
-    ('one_mode_2_110', 1, 1e-14), ('io_4_25', 2, 1e-10),
+    ('thesis_one_mode', 1, 1e-14), ('thesis_io_two_mode', 2, 1e-10),
     # (4.10) for three modes has condition number 8e9 (6e7 with unit columns), so rounding
     # of Theta alone moves b_bar by about 1e-7.
-    ('three_mode_2_116', 3, 1e-6)])
+    ('thesis_three_mode', 3, 1e-6)])
 def test_extraction_recovers_modal_parameters(name: str, n_modes: int,
                                               gain_rtol: float) -> None:
     truth = make_preset(name).modal_parameters()
@@ -356,12 +355,12 @@ def test_extraction_recovers_modal_parameters(name: str, n_modes: int,
 
 def test_extraction_of_the_4_25_coefficients() -> None:
     """From the (4.25) coefficients of the preset (ss2tf, as (4.5)) back to (4.3)'s values."""
-    theta = true_theta(make_preset('io_4_25'))
+    theta = true_theta(make_preset('thesis_io_two_mode'))
     estimate = extract_modal_parameters(theta, 2, POLE)
     assert estimate.valid
-    assert_allclose(estimate.natural_frequency, IO_4_25_NATURAL_FREQUENCY, rtol=1e-10)
-    assert_allclose(estimate.damping_ratio, IO_4_25_DAMPING_RATIO, rtol=1e-10)
-    assert_allclose(estimate.input_gain, IO_4_25_INPUT_GAIN, rtol=1e-10)
+    assert_allclose(estimate.natural_frequency, IO_MODEL_NATURAL_FREQUENCY_RAD_S, rtol=1e-10)
+    assert_allclose(estimate.damping_ratio, IO_MODEL_DAMPING_RATIO, rtol=1e-10)
+    assert_allclose(estimate.input_gain, IO_MODEL_INPUT_GAIN, rtol=1e-10)
     # (4.8): Theta = [b2, b1, b0, k3 - a3, k2 - a2, k1 - a1, k0 - a0], Lambda = (s + 100)^4
     assert_allclose(filter_coefficients(2, POLE), [400.0, 6e4, 4e6, 1e8])
     assert_allclose(theta[:3], [13.0186, -1177.64, -1.111277e6], rtol=1e-5)
@@ -373,7 +372,7 @@ def test_extraction_flags_invalid_parameters() -> None:
     zeros = np.zeros(7)                                   # (s + 100)^4: four real roots
     unstable = np.concatenate([[13.0, -1177.0, -1.1e6], k - [-65.42, 6.18e4, -1.95e5, 9.23e7]])
     batch = extract_modal_parameters(np.stack([zeros, unstable, true_theta(
-        make_preset('io_4_25'))]), 2, POLE)
+        make_preset('thesis_io_two_mode'))]), 2, POLE)
     assert_array_equal(batch.valid, [False, False, True])
     assert np.all(np.isnan(batch.natural_frequency[:2]))
     # n complex pairs but one overdamped mode is not enough either
@@ -494,7 +493,7 @@ def test_freezing_bounds_drift_without_excitation() -> None:
     plant_input = square_wave(rate, count)
     quiet = (t >= excited_s) & (t < excited_s + quiet_s)
     plant_input[quiet] = 0.0
-    y, u = simulate(make_preset('io_4_25'), rate, plant_input)
+    y, u = simulate(make_preset('thesis_io_two_mode'), rate, plant_input)
     y = y + 1e-5 * np.random.default_rng(7).standard_normal(count)
     start, stop = int(excited_s * rate), int((excited_s + quiet_s) * rate)
     print('\nexcitation loss: drift of omega1, omega2, zeta1, zeta2 over the 60 s without '
@@ -542,7 +541,7 @@ def test_freezing_bounds_drift_without_excitation() -> None:
 
 def streaming_data(n_modes: int, rate: int = 1000, seconds: float = 1.5
                    ) -> tuple[np.ndarray, np.ndarray]:
-    model = make_preset({1: 'one_mode_2_110', 2: 'io_4_25'}[n_modes])
+    model = make_preset({1: 'thesis_one_mode', 2: 'thesis_io_two_mode'}[n_modes])
     count = int(seconds * rate)
     y, u = simulate(model, rate, square_wave(rate, count))
     y = y + 1e-6 * np.random.default_rng(3).standard_normal(count)
@@ -653,7 +652,7 @@ def test_channel_names_and_reset() -> None:
 
 def test_one_mode_estimation_with_the_section_4_4_2_gains() -> None:
     """n = 1 is (4.28); the adaptive gains of the one-mode experiment on the (2.110) plant."""
-    model = make_preset('one_mode_2_110')
+    model = make_preset('thesis_one_mode')
     truth = model.modal_parameters()
     rate = 1000
     y, u = simulate(model, rate, square_wave(rate, int(DURATION_S * rate) + 1))

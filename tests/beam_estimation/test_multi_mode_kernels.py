@@ -31,7 +31,7 @@ def square_wave_run(seconds: float, rate_hz: int = RATE_HZ, noise_m: float = 1e-
     count = int(seconds * rate_hz) + 1
     k = np.arange(count)
     plant_input = np.where(((7 * k) % rate_hz) * 2 < rate_hz, 0.1, -0.1)
-    y = ExactSimulator(make_preset('io_4_25'), 1.0 / rate_hz).batch(plant_input)[:, 0]
+    y = ExactSimulator(make_preset('thesis_io_two_mode'), 1.0 / rate_hz).batch(plant_input)[:, 0]
     y = y + noise_m * np.random.default_rng(11).standard_normal(count)
     return y, np.concatenate([[0.0], plant_input[:-1]])
 

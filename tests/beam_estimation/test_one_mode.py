@@ -77,7 +77,7 @@ def print_header(title: str) -> None:
 
 @pytest.fixture(scope='module')
 def ch3_plant() -> LinearBeamModel:
-    return make_preset('one_mode_ch3')
+    return make_preset('ch3_one_mode')
 
 
 def test_ch3_release_10khz(ch3_plant: LinearBeamModel) -> None:

@@ -15,7 +15,7 @@ from beam_plant.plant import (
 
 
 def test_disturbance_is_the_step_plus_the_sine():
-    cfg = PlantConfig(model='one_mode_2_110', disturbance_step_v=2.0,
+    cfg = PlantConfig(model='thesis_one_mode', disturbance_step_v=2.0,
                       disturbance_step_time_s=0.5, disturbance_sine_amplitude_v=0.3,
                       disturbance_sine_frequency_hz=3.0)
     assert disturbance_v(cfg, 0.25) == pytest.approx(0.3 * math.sin(2 * math.pi * 0.75))
@@ -25,7 +25,7 @@ def test_disturbance_is_the_step_plus_the_sine():
 def test_disturbance_acts_like_an_unreported_input():
     """With d(t) added after the limits, the beam moves as if commanded u + d(t_k)."""
     n = 400
-    disturbed = PlantConfig(model='one_mode_2_110', tip_release_m=0.0, disturbance_step_v=5.0,
+    disturbed = PlantConfig(model='thesis_one_mode', tip_release_m=0.0, disturbance_step_v=5.0,
                             disturbance_step_time_s=0.1, disturbance_sine_amplitude_v=1.0,
                             disturbance_sine_frequency_hz=7.0)
     clean = disturbed.replace(disturbance_step_v=0.0, disturbance_sine_amplitude_v=0.0)

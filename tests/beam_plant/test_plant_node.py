@@ -79,7 +79,7 @@ def offline_reference(cfg: PlantConfig, samples: int) -> tuple[np.ndarray, np.nd
 @pytest.mark.parametrize('overrides', [
     {'model': 'galerkin', 'modes': 2, 'tip_noise_std_m': 1e-5, 'strain_quantum': 1e-8},
     {'model': 'fd', 'nodes': 10, 'voltage_max_v': 30.0},
-    {'model': 'one_mode_ch3'},
+    {'model': 'ch3_one_mode'},
 ])
 def test_lockstep_node_equals_direct_model(ros_context: object, overrides: dict) -> None:
     samples = 300
@@ -135,7 +135,7 @@ def test_lockstep_node_equals_direct_model(ros_context: object, overrides: dict)
 
 def test_lockstep_timeout_holds_last_command(ros_context: object) -> None:
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='one_mode_2_110'), Parameter('lockstep_timeout_s', value=0.002),
+        Parameter('model', value='thesis_one_mode'), Parameter('lockstep_timeout_s', value=0.002),
         Parameter('startup_wait_s', value=0.0), Parameter('duration_s', value=20 / 800.0)])
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(plant)
@@ -176,7 +176,7 @@ def test_config_errors_name_the_parameter() -> None:
 
 def test_runtime_change_validated(ros_context: object) -> None:
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='one_mode_2_110')])
+        Parameter('model', value='thesis_one_mode')])
     try:
         result = plant.set_parameters([Parameter('voltage_min_v', value=300.0)])[0]
         assert not result.successful
@@ -237,7 +237,7 @@ def test_latency_record_times_every_answered_sample(ros_context: object, tmp_pat
     samples = 200
     path = tmp_path / 'latency.npy'
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='one_mode_2_110'), Parameter('mode', value='realtime'),
+        Parameter('model', value='thesis_one_mode'), Parameter('mode', value='realtime'),
         Parameter('duration_s', value=(samples - 1) / 800.0),
         Parameter('latency_log_path', value=str(path))])
     controller = LoopCloser(context=ros_context)
@@ -271,7 +271,7 @@ def test_latency_record_times_every_answered_sample(ros_context: object, tmp_pat
 
 def test_latency_record_is_off_by_default(ros_context: object) -> None:
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='one_mode_2_110')])
+        Parameter('model', value='thesis_one_mode')])
     try:
         assert plant.latency_log_path == ''
         assert not hasattr(plant, '_latency_record')
@@ -284,7 +284,7 @@ def test_latency_record_is_off_by_default(ros_context: object) -> None:
     ('realtime', 0, 5000), ('lockstep', 50, 50)])
 def test_publisher_depth(ros_context: object, mode: str, depth: int, expected: int) -> None:
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='one_mode_2_110'), Parameter('mode', value=mode),
+        Parameter('model', value='thesis_one_mode'), Parameter('mode', value=mode),
         Parameter('publisher_depth', value=depth)])
     try:
         for publisher in (plant._pub_measurement, plant._pub_output, plant._pub_state):

@@ -30,35 +30,36 @@ def _check_modal(model, stiffness, damping, gain, tip, release_per_cm):
     assert np.all(model.d == 0.0)
 
 
-def test_one_mode_2_110():
-    _check_modal(make_preset('one_mode_2_110'), [1532.98], [1.62], [9.64], [-2.0],
+def test_thesis_one_mode():
+    _check_modal(make_preset('thesis_one_mode'), [1532.98], [1.62], [9.64], [-2.0],
                  [-0.005, 0.0])
 
 
-def test_two_mode_2_112():
-    _check_modal(make_preset('two_mode_2_112'), [1532.98, 60207.0], [1.62, 1.62],
+def test_thesis_two_mode():
+    _check_modal(make_preset('thesis_two_mode'), [1532.98, 60207.0], [1.62, 1.62],
                  [9.64, 16.1493], [-2.0, 2.0], [-0.0058, -0.0008, 0.0, 0.0])
 
 
-def test_three_mode_2_116():
-    _check_modal(make_preset('three_mode_2_116'), [1532.98, 60207.0, 472020.0],
+def test_thesis_three_mode():
+    _check_modal(make_preset('thesis_three_mode'), [1532.98, 60207.0, 472020.0],
                  [1.62, 1.62, 1.62], [9.64, 16.1493, -16.1722], [-2.0, 2.0, -2.0],
                  [-0.0057, -0.0009, -0.0002, 0.0, 0.0, 0.0])
 
 
-def test_one_mode_ch3():
-    _check_modal(make_preset('one_mode_ch3'), [1600.0], [0.83], [9.64], [-2.0],
+def test_ch3_one_mode():
+    _check_modal(make_preset('ch3_one_mode'), [1600.0], [0.83], [9.64], [-2.0],
                  [-0.005, 0.0])
 
 
-def test_io_4_25_matrices_and_modal_parameters():
+def test_thesis_io_two_mode_matrices_and_modal_parameters():
     omega = np.array([39.1533, 245.3711])
     zeta = np.array([0.0207, 0.13])
-    model = make_preset('io_4_25')
+    model = make_preset('thesis_io_two_mode')
     _check_modal(model, omega ** 2, 2.0 * zeta * omega, [9.64, 16.1493], [-2.0, 2.0],
                  [-0.0058, -0.0008, 0.0, 0.0])
     modal = model.modal_parameters()
-    print('io_4_25 modal:', modal.natural_frequency, modal.damping_ratio, modal.input_gain)
+    print('thesis_io_two_mode modal:', modal.natural_frequency, modal.damping_ratio,
+          modal.input_gain)
     assert_allclose(modal.natural_frequency, omega, rtol=1e-12)
     assert_allclose(modal.damping_ratio, zeta, rtol=1e-12)
     assert_allclose(modal.input_gain, [9.64, 16.1493], rtol=1e-12)
@@ -71,9 +72,9 @@ def test_strain_rows_come_from_the_mode_shapes():
                          * float(mode_shape(i, setup.gauge.position_m, beam.length, 2))
                          for i in (1, 2, 3)])
     print('strain row (h/2) d2W_i/dx2 at the gauge:', expected)
-    assert_allclose(make_preset('three_mode_2_116').c[1, :3], expected, rtol=1e-14)
-    assert_allclose(make_preset('io_4_25').c[1, :2], expected[:2], rtol=1e-14)
-    assert_allclose(make_preset('one_mode_ch3').c[1, :1], expected[:1], rtol=1e-14)
+    assert_allclose(make_preset('thesis_three_mode').c[1, :3], expected, rtol=1e-14)
+    assert_allclose(make_preset('thesis_io_two_mode').c[1, :2], expected[:2], rtol=1e-14)
+    assert_allclose(make_preset('ch3_one_mode').c[1, :1], expected[:1], rtol=1e-14)
     assert_allclose(galerkin_model(3, setup).c[1, :3], expected, rtol=1e-12)
 
 
@@ -95,7 +96,7 @@ RECOMPUTED_4_25 = {
 
 
 def test_io_coefficients_of_4_25():
-    model = make_preset('io_4_25')
+    model = make_preset('thesis_io_two_mode')
     by_ss2tf = io_coefficients(model)
     modal = model.modal_parameters()
     by_modes = io_coefficients_from_modes(modal.natural_frequency, modal.damping_ratio,

@@ -34,14 +34,14 @@ runs, exact to 1e-12, see ``tests/beam_control/test_controller_node.py``). Cases
     the controller design of their FD K = 10 runs. The FD beam's own first mode has
     omega1^2 = 1508 1/s^2 and 2 zeta1 omega1 = 0.766 1/s; the Galerkin model of ``fd10``
     has 1533.5 and 0.779, the thesis's 1600 and 0.83.
-``fd10_thesis_2110``
+``fd10_thesis_one_mode``
     The FD K = 10 beam with the one-mode model Ch. 5 and Ch. 6 retain, (2.110) as printed:
     k1 = 1532.98 1/s^2, c1 = 1.62 1/s and b1 = 9.64 m/(s^2 V) (with the sign of the beam's
     own b1, i.e. its patch polarity), the thesis's gains and kf, no low-pass. The beam's
     first mode has b1 = -0.156: the controller's input gain is 62x too large, so every law
     runs at about 1/62 of its designed loop gain.
-``fd10_thesis_2110_tuned``
-    ``fd10_thesis_2110`` with pd, usde and adaptive each at its fastest gains of the sweep,
+``fd10_thesis_one_mode_tuned``
+    ``fd10_thesis_one_mode`` with pd, usde and adaptive each at its fastest gains of the sweep,
     and pd at the gains of usde and of adaptive (PD as the thesis defines it: the same law
     without its compensation).
 ``fd10_model_plus20``, ``fd10_model_minus20``
@@ -112,7 +112,7 @@ THESIS_2110_TUNED_GAINS = {
                  'filter_time_constant_s': 0.001, 'adaptation_gain': (1e11, 1e8),
                  'forgetting_rate_1ps': 0.1},
 }
-"""The same for ``fd10_thesis_2110`` (:data:`THESIS_2110_GRID`)."""
+"""The same for ``fd10_thesis_one_mode`` (:data:`THESIS_2110_GRID`)."""
 
 
 def _gains_label(alpha: float, beta: float, lowpass_hz: float,
@@ -177,7 +177,7 @@ def _laws(model: NominalModel, entries: Sequence[tuple[str, str, dict, str]]
 def default_cases() -> dict[str, ClosedLoopCase]:
     """The study's cases (see the module docstring)."""
     one_mode_plant = PlantConfig(
-        model='one_mode_2_110', sample_rate_hz=SAMPLE_RATE_HZ, tip_release_m=0.01,
+        model='thesis_one_mode', sample_rate_hz=SAMPLE_RATE_HZ, tip_release_m=0.01,
         tip_noise_std_m=1e-6, noise_seed=3, disturbance_step_v=0.2,
         disturbance_step_time_s=0.1, disturbance_sine_amplitude_v=0.1,
         disturbance_sine_frequency_hz=2.0)
@@ -248,7 +248,7 @@ def default_cases() -> dict[str, ClosedLoopCase]:
     thesis_2110 = NominalModel(stiffness=1532.98, damping=1.62,
                                input_gain=math.copysign(9.64, fd_model.input_gain))
     cases.append(ClosedLoopCase(
-        'fd10_thesis_2110', "FD K = 10 with the thesis's (2.110) model (b1 = 9.64) in the "
+        'fd10_thesis_one_mode', "FD K = 10 with the thesis's (2.110) model (b1 = 9.64) in the "
         'controller and the thesis gains, no low-pass: Ch. 5 and Ch. 6 as printed',
         fd_plant, _laws(thesis_2110, [
             ('none', 'none', {}, 'about 15 s'),
@@ -263,7 +263,8 @@ def default_cases() -> dict[str, ClosedLoopCase]:
                    for key in ('alpha', 'beta', 'measurement_lowpass_hz')}
              for law in ('usde', 'adaptive')}
     cases.append(ClosedLoopCase(
-        'fd10_thesis_2110_tuned', 'fd10_thesis_2110 with each law at its fastest gains of the '
+        'fd10_thesis_one_mode_tuned',
+        'fd10_thesis_one_mode with each law at its fastest gains of the '
         'sweep, and pd at the gains of usde and of adaptive', fd_plant, _laws(thesis_2110, [
             (f"pd ({_gains_text(THESIS_2110_TUNED_GAINS['pd'])})", 'pd',
              THESIS_2110_TUNED_GAINS['pd'], ''),
@@ -508,11 +509,11 @@ THESIS_2110_GRID = SweepGrid(
     filters={'pd': (None,), 'usde': (0.002, 0.001, 0.0007),
              'adaptive': (0.002, 0.001, 0.0005)},
     duration_s=10.0)
-"""For ``fd10_thesis_2110``, whose controller runs at 1/62 of its loop gain: the thesis's
+"""For ``fd10_thesis_one_mode``, whose controller runs at 1/62 of its loop gain: the thesis's
 gains and kf inside a grid around them."""
 
 SWEEP_GRIDS = {'fd10': MATCHED_GRID, 'fd10_thesis_model': MATCHED_GRID,
-               'fd10_thesis_2110': THESIS_2110_GRID}
+               'fd10_thesis_one_mode': THESIS_2110_GRID}
 """The cases ``--sweep`` runs, and their grids."""
 
 
@@ -811,10 +812,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             ratios = speed_ratios(result, 'none', others)
             print(f'{result.case.name}: settling speed-up over no control: ' + ', '.join(
                 f'{label} {ratio:.2f}x' for label, ratio in ratios.items()))
-        if result.case.name == 'fd10_thesis_2110':
+        if result.case.name == 'fd10_thesis_one_mode':
             ratios = speed_ratios(result, 'pd', ['usde'])
             ratios.update(speed_ratios(result, 'pd (Ch. 6 gains)', ['adaptive']))
-            print('fd10_thesis_2110: settling speed-up over pd: usde '
+            print('fd10_thesis_one_mode: settling speed-up over pd: usde '
                   f"{ratios['usde']:.2f}x (Ch. 5 gains), adaptive {ratios['adaptive']:.2f}x "
                   '(over pd with the Ch. 6 gains)')
         if result.case.name in ('fd10', 'fd10_tuned'):

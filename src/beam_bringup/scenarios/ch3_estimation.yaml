@@ -21,7 +21,7 @@ processes:
   plant:
     module: beam_plant.plant_node
     parameters:
-      model: one_mode_ch3
+      model: ch3_one_mode
       sample_rate_hz: 800.0
       tip_release_m: 0.01
       mode: lockstep

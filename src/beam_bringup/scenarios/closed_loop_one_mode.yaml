@@ -25,7 +25,7 @@ processes:
   plant:
     module: beam_plant.plant_node
     parameters:
-      model: one_mode_2_110
+      model: thesis_one_mode
       sample_rate_hz: 800.0
       tip_release_m: 0.01
       tip_noise_std_m: 1.0e-6

@@ -22,7 +22,7 @@ processes:
   plant:
     module: beam_plant.plant_node
     parameters:
-      model: io_4_25
+      model: thesis_io_two_mode
       sample_rate_hz: 2000.0
       tip_release_m: 0.0
       mode: lockstep

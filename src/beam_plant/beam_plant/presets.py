@@ -13,11 +13,11 @@ physical model (see the input-sign note in :mod:`beam_plant.galerkin`).
 =================== ========== ======================================================
 name                 equation   content
 =================== ========== ======================================================
-'one_mode_2_110'     (2.110)    1 mode: 1532.98, 1.62, 9.64; x(0) = [-0.005, 0]
-'two_mode_2_112'     (2.112)    2 modes: adds 60207, 1.62, 16.1493
-'three_mode_2_116'   (2.116)    3 modes: adds 472020, 1.62, -16.1722
-'io_4_25'            (4.25)     2 modes from omega, zeta, b_bar of (4.3)
-'one_mode_ch3'       (3.2)      Theta1 = 0.83, Theta2 = 1600, b11 = 9.64 (assumed)
+'thesis_one_mode'     (2.110)    1 mode: 1532.98, 1.62, 9.64; x(0) = [-0.005, 0]
+'thesis_two_mode'     (2.112)    2 modes: adds 60207, 1.62, 16.1493
+'thesis_three_mode'   (2.116)    3 modes: adds 472020, 1.62, -16.1722
+'thesis_io_two_mode'            (4.25)     2 modes from omega, zeta, b_bar of (4.3)
+'ch3_one_mode'       (3.2)      Theta1 = 0.83, Theta2 = 1600, b11 = 9.64 (assumed)
 =================== ========== ======================================================
 """
 
@@ -26,6 +26,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from beam_msgs_py.thesis import (
+    IO_MODEL_DAMPING_RATIO,
+    IO_MODEL_INPUT_GAIN,
+    IO_MODEL_NATURAL_FREQUENCY_RAD_S,
+)
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import ss2tf
@@ -37,9 +42,6 @@ from beam_plant.properties import BeamSetup
 PUBLISHED_RELEASE_M = 0.01
 """Tip release [m] for which the thesis prints its initial states."""
 
-IO_4_25_NATURAL_FREQUENCY = (39.1533, 245.3711)
-IO_4_25_DAMPING_RATIO = (0.0207, 0.13)
-IO_4_25_INPUT_GAIN = (9.64, 16.1493)
 
 
 def modal_strain_row(n_modes: int, setup: BeamSetup = DEFAULT_SETUP) -> NDArray[np.float64]:
@@ -77,46 +79,46 @@ def _modal_model(name: str, stiffness: ArrayLike, damping: ArrayLike, input_gain
         unit_release_state=release, second_order=second_order, description=description)
 
 
-def one_mode_2_110() -> LinearBeamModel:
+def thesis_one_mode() -> LinearBeamModel:
     """(2.110): x2' = -1532.98 x1 - 1.62 x2 + 9.64 u, tip = -2 x1; x(0) = [-0.005, 0] (2.111)."""
     return _modal_model(
-        'one_mode_2_110', [1532.98], [1.62], [9.64], [-2.0], [-0.005, 0.0],
+        'thesis_one_mode', [1532.98], [1.62], [9.64], [-2.0], [-0.005, 0.0],
         'one-mode Galerkin model as published, (2.110)-(2.111)')
 
 
-def two_mode_2_112() -> LinearBeamModel:
+def thesis_two_mode() -> LinearBeamModel:
     """(2.112): stiffness 1532.98, 60207; damping 1.62; input 9.64, 16.1493; (2.115) release."""
     return _modal_model(
-        'two_mode_2_112', [1532.98, 60207.0], [1.62, 1.62], [9.64, 16.1493], [-2.0, 2.0],
+        'thesis_two_mode', [1532.98, 60207.0], [1.62, 1.62], [9.64, 16.1493], [-2.0, 2.0],
         [-0.0058, -0.0008, 0.0, 0.0],
         'two-mode Galerkin model as published, (2.112), release (2.115)')
 
 
-def three_mode_2_116() -> LinearBeamModel:
+def thesis_three_mode() -> LinearBeamModel:
     """(2.116): adds 472020, 1.62 and input -16.1722; tip -2, 2, -2; (2.119) release."""
     return _modal_model(
-        'three_mode_2_116', [1532.98, 60207.0, 472020.0], [1.62, 1.62, 1.62],
+        'thesis_three_mode', [1532.98, 60207.0, 472020.0], [1.62, 1.62, 1.62],
         [9.64, 16.1493, -16.1722], [-2.0, 2.0, -2.0],
         [-0.0057, -0.0009, -0.0002, 0.0, 0.0, 0.0],
         'three-mode Galerkin model as published, (2.116), release (2.119)')
 
 
-def io_4_25() -> LinearBeamModel:
+def thesis_io_two_mode() -> LinearBeamModel:
     """The two-mode model (4.2)-(4.3) behind the I/O model (4.25).
 
     k_bar_i = -omega_i^2, c_bar_i = -2 zeta_i omega_i with omega = 39.1533, 245.3711 rad/s,
     zeta = 0.0207, 0.13 and b_bar = 9.64, 16.1493; C_bar = [-2, 2, 0, 0]. Its transfer
     function (4.4)-(4.5) has the coefficients printed in (4.25). Release as (2.115).
     """
-    omega = np.array(IO_4_25_NATURAL_FREQUENCY)
-    zeta = np.array(IO_4_25_DAMPING_RATIO)
+    omega = np.array(IO_MODEL_NATURAL_FREQUENCY_RAD_S)
+    zeta = np.array(IO_MODEL_DAMPING_RATIO)
     return _modal_model(
-        'io_4_25', omega ** 2, 2.0 * zeta * omega, IO_4_25_INPUT_GAIN, [-2.0, 2.0],
+        'thesis_io_two_mode', omega ** 2, 2.0 * zeta * omega, IO_MODEL_INPUT_GAIN, [-2.0, 2.0],
         [-0.0058, -0.0008, 0.0, 0.0],
         'two-mode model (4.3) of the I/O model (4.25), release (2.115)')
 
 
-def one_mode_ch3() -> LinearBeamModel:
+def ch3_one_mode() -> LinearBeamModel:
     """The one-mode simulation plant of Ch. 3, (3.2): x2' = -0.83 x2 - 1600 x1 + b11 u.
 
     Theta1 = c11/m11 = 0.83 [1/s] and Theta2 = k11/m11 = 1600 [1/s^2] are the values of
@@ -125,17 +127,17 @@ def one_mode_ch3() -> LinearBeamModel:
     row 0 is the tip displacement like every other model. Release as (2.111).
     """
     return _modal_model(
-        'one_mode_ch3', [1600.0], [0.83], [9.64], [-2.0], [-0.005, 0.0],
+        'ch3_one_mode', [1600.0], [0.83], [9.64], [-2.0], [-0.005, 0.0],
         'one-mode estimation plant of Ch. 3, (3.2) with Theta = (0.83, 1600), b11 = 9.64 '
         'assumed from (2.110)')
 
 
 PRESETS: dict[str, Callable[[], LinearBeamModel]] = {
-    'one_mode_2_110': one_mode_2_110,
-    'two_mode_2_112': two_mode_2_112,
-    'three_mode_2_116': three_mode_2_116,
-    'io_4_25': io_4_25,
-    'one_mode_ch3': one_mode_ch3,
+    'thesis_one_mode': thesis_one_mode,
+    'thesis_two_mode': thesis_two_mode,
+    'thesis_three_mode': thesis_three_mode,
+    'thesis_io_two_mode': thesis_io_two_mode,
+    'ch3_one_mode': ch3_one_mode,
 }
 """Preset name -> zero-argument factory of the published model."""
 
