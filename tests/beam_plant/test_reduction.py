@@ -135,7 +135,14 @@ def test_hankel_values_match_lyapunov_gramians_and_reduced_model_is_balanced():
     reduced, hankel = balanced_truncation(model, 6)
     gram_c = scipy.linalg.solve_continuous_lyapunov(model.a, -model.b @ model.b.T)
     gram_o = scipy.linalg.solve_continuous_lyapunov(model.a.T, -model.c.T @ model.c)
-    reference = np.sqrt(np.sort(np.abs(np.linalg.eigvals(gram_c @ gram_o)))[::-1])
+    # Reference: singular values of Fo^T Fc with W = F F^T from each Gramian's symmetric
+    # eigendecomposition. (The eigenvalues of the non-symmetric product Wc Wo lose about
+    # eps sigma_1^2 / sigma_i: 3.6e-7 relative at sigma_8 on an AMD EPYC's OpenBLAS.)
+    def factor(gram: np.ndarray) -> np.ndarray:
+        values, vectors = np.linalg.eigh(0.5 * (gram + gram.T))
+        return vectors * np.sqrt(np.clip(values, 0.0, None))
+
+    reference = np.linalg.svd(factor(gram_o).T @ factor(gram_c), compute_uv=False)
     assert_allclose(hankel[:8], reference[:8], rtol=1e-7)
     reduced_c = scipy.linalg.solve_continuous_lyapunov(reduced.a, -reduced.b @ reduced.b.T)
     reduced_o = scipy.linalg.solve_continuous_lyapunov(reduced.a.T, -reduced.c.T @ reduced.c)
