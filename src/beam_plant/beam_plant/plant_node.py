@@ -1,17 +1,18 @@
 """Plant node: schedules :class:`beam_plant.plant.PlantSimulation` on the ROS graph.
 
 Publishes, every sample k, the measurement, the noise-free outputs and the model state, all
-stamped t_k, and /clock = t_k. Two scheduling modes:
+stamped t_k, and /clock = t_k. Two scheduling modes (:mod:`beam_plant.scheduling` decides):
 
-- ``lockstep``: sample k+1 is computed when the command stamped t_k arrives, or after
-  ``lockstep_timeout_s`` of wall time, when the last command is held and the timeout is
-  counted. Runs as fast as the loop allows and is exactly reproducible.
-- ``realtime``: a steady-clock timer at the sample rate steps the model with the latest
-  command; a sample whose command had not arrived by the next tick is a deadline miss.
+- ``lockstep`` (default): sample k+1 is computed when the command stamped t_k (and every
+  ``lockstep_wait_topics`` answer) arrives, or after ``lockstep_timeout_s`` of wall time,
+  when the last command is held and the timeout is counted. Exactly reproducible.
+- ``realtime``: samples go out at the sample rate of wall time, stepped with the latest
+  command; a sample whose command has not arrived when the next one is due is a deadline
+  miss. ``realtime_scheduler`` picks who keeps time: ``deadline`` (default; the loop of
+  :meth:`PlantNode.run` sleeps until each due time) or ``timer`` (an rclpy steady timer).
 
-With ``latency_log_path`` set, the node also times each sample -> command round trip (the
-command for t_k taken here minus the measurement of t_k published), logs p50/p99/max at
-the end and writes the per-sample record to that file (see :meth:`PlantNode.write_latency`).
+With ``latency_log_path`` set, the node also times each sample -> command round trip
+(:mod:`beam_plant.latency`). Parameters: :mod:`beam_plant.plant_parameters`.
 
 Run: ``ros2 run beam_plant plant --ros-args -p model:=fd -p nodes:=10`` or
 ``python -m beam_plant.plant_node --ros-args ...``.
@@ -20,33 +21,25 @@ Run: ``ros2 run beam_plant plant --ros-args -p model:=fd -p nodes:=10`` or
 from __future__ import annotations
 
 from dataclasses import fields
+from functools import partial
 import gc
 import sys
 import time
 from typing import Any, Sequence
 
 from beam_msgs_py import contracts
+from beam_msgs_py.checks import one_of
 from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.node_main import run_node
-from beam_msgs_py.params import (
-    float_descriptor,
-    int_descriptor,
-    markdown_parameter_table,
-    ParameterSpecs,
-    text_descriptor,
-)
 from beam_msgs_py.serialized_writer import (
     bytes_publisher,
     ClockWriter,
     joint_state_writer,
     TopicReader,
 )
-from beam_msgs_py.static_executor import (
-    check_executor_name,
-    executor_parameter,
-    make_executor,
-)
+from beam_msgs_py.static_executor import check_executor_name, make_executor
 import numpy as np
+from numpy.typing import NDArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -54,114 +47,17 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from beam_plant.latency import LatencyRecorder
 from beam_plant.model import LinearBeamModel
 from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
-from beam_plant.presets import PRESETS
+from beam_plant.plant_parameters import (  # noqa: F401 (re-exported for the docs tables)
+    LENGTH_M,
+    parameter_table,
+    PARAMETERS,
+    RUNTIME_SETTINGS,
+)
+from beam_plant.scheduling import Action, MODES, PlantScheduler, SCHEDULERS, ScheduleSettings
 from beam_plant.sensors import ActuatorChain, SensorChain
-
-MODES = ('lockstep', 'realtime')
-SCHEDULERS = ('deadline', 'timer')
-LENGTH_M = 0.36
-
-# Settings that may change while running; all others are structural (read-only).
-RUNTIME_SETTINGS = (
-    'tip_noise_std_m', 'strain_noise_std', 'tip_quantum_m', 'strain_quantum',
-    'amplifier_gain', 'voltage_min_v', 'voltage_max_v')
-
-
-PARAMETERS: ParameterSpecs = {
-    'model': ('galerkin', text_descriptor(
-        "Plant model: 'galerkin', 'fd', 'reduced' (balanced truncation of fd) or a preset: "
-        + ', '.join(PRESETS))),
-    'modes': (2, int_descriptor('Galerkin modes [-]', 1, 6)),
-    'nodes': (10, int_descriptor('Finite-difference nodes K [-] (fd, reduced)', 4, 2000)),
-    'reduced_order': (4, int_descriptor('Balanced-truncation order r [-] (reduced)', 1, 4000)),
-    'sample_rate_hz': (800.0, float_descriptor('Sample rate f_s [Hz]', 1e-3, 1e6)),
-    'submerged_length_m': (0.0, float_descriptor(
-        'Submersion depth from the free end [m]', 0.0, LENGTH_M)),
-    'tip_release_m': (0.01, float_descriptor(
-        'Initial tip displacement, released from rest [m]', -0.1, 0.1)),
-    'release_shape': ('static', text_descriptor(
-        "Initial deflected shape: 'static' (tip-load shape) or 'thesis' ((2.113) collocation "
-        'for galerkin, linear profile for fd)')),
-    'patch_start_m': (PlantConfig.patch_start_m, float_descriptor(
-        'Piezo patch start x_a [m]', 0.0, LENGTH_M)),
-    'patch_end_m': (PlantConfig.patch_end_m, float_descriptor(
-        'Piezo patch end x_b [m]', 0.0, LENGTH_M)),
-    'gauge_position_m': (PlantConfig.gauge_position_m, float_descriptor(
-        'Strain gauge position [m]', 0.0, LENGTH_M)),
-    'added_mass_coefficient': (PlantConfig.added_mass_coefficient, float_descriptor(
-        'Added-mass coefficient C_a of m_a = C_a rho_d A (2.58) [-]', 0.0, 1e4)),
-    'fluid_gap_m': (PlantConfig.fluid_gap_m, float_descriptor(
-        'Beam-to-wall gap w0 of the squeeze film (2.66) [m]', 1e-6, 10.0)),
-    'tip_noise_std_m': (0.0, float_descriptor('Tip displacement noise std [m]', 0.0, 1.0)),
-    'strain_noise_std': (0.0, float_descriptor('Gauge strain noise std [-]', 0.0, 1.0)),
-    'tip_quantum_m': (0.0, float_descriptor(
-        'Tip displacement quantum, 0 = none [m]', 0.0, 1.0)),
-    'strain_quantum': (0.0, float_descriptor(
-        'ADC strain quantum (LSB), 0 = none [-]', 0.0, 1.0)),
-    'noise_seed': (0, int_descriptor('Seed of the noise generator [-]', 0, 2 ** 31 - 1)),
-    'amplifier_gain': (1.0, float_descriptor(
-        'Amplifier gain, applied = gain * command [V/V]', 1e-6, 1e3)),
-    'voltage_min_v': (-100.0, float_descriptor('Lower piezo voltage limit [V]', -1e4, 1e4)),
-    'voltage_max_v': (250.0, float_descriptor('Upper piezo voltage limit [V]', -1e4, 1e4)),
-    'disturbance_step_v': (0.0, float_descriptor(
-        'Injected input disturbance: step size, added after the voltage limits and not '
-        'reported (a matched unknown force; F_w = b1 d on a one-mode model) [V]', -1e4, 1e4)),
-    'disturbance_step_time_s': (0.0, float_descriptor(
-        'Simulated time the disturbance step starts [s]', 0.0, 1e7)),
-    'disturbance_sine_amplitude_v': (0.0, float_descriptor(
-        'Injected input disturbance: sine amplitude [V]', -1e4, 1e4)),
-    'disturbance_sine_frequency_hz': (0.0, float_descriptor(
-        'Injected input disturbance: sine frequency [Hz]', 0.0, 1e5)),
-    'mode': ('lockstep', text_descriptor("Scheduling: 'lockstep' or 'realtime'")),
-    'realtime_scheduler': ('deadline', text_descriptor(
-        "Realtime only: 'deadline' (sleep until each sample time, spin for the reply in "
-        "between; needs PlantNode.run) or 'timer' (an rclpy steady-clock timer)")),
-    'lockstep_timeout_s': (0.5, float_descriptor(
-        'Lockstep: wall time to wait for a command before holding the last one [s]',
-        1e-4, 3600.0)),
-    'startup_wait_s': (5.0, float_descriptor(
-        'Wall time to wait for a measurement subscriber before the first sample [s]',
-        0.0, 3600.0)),
-    'lockstep_wait_topics': ('', text_descriptor(
-        'Lockstep: comma-separated stamped topics (e.g. an estimator output) whose answer '
-        'to sample k must also arrive before sample k+1, so slow observers never fall '
-        'behind; empty = the command only')),
-    'min_measurement_subscribers': (1, int_descriptor(
-        'Before sample 0, wait (up to startup_wait_s) for this many matched measurement '
-        'subscribers (controller, estimators, recorder) [-]', 0, 1000)),
-    'startup_settle_s': (0.2, float_descriptor(
-        'Wall time between the loop being ready and sample 0, for the other nodes to '
-        'match each other [s]', 0.0, 60.0)),
-    'duration_s': (0.0, float_descriptor(
-        'Simulated time after which the node stops, 0 = run on [s]', 0.0, 1e7)),
-    'ground_truth_max_coordinates': (64, int_descriptor(
-        'At most this many coordinates on the ground-truth state topic (evenly spaced '
-        'subset for large FD models) [-]', 1, 10000)),
-    'diagnostics_period_s': (1.0, float_descriptor(
-        'Simulated time between diagnostics [s]', 1e-3, 1e6)),
-    'publisher_depth': (-1, int_descriptor(
-        'Writer-side history of the per-sample topics (measurement, true output and state); '
-        'subscribers keep their own 5000. -1 = 200 in realtime mode (a deep reliable writer '
-        'stalls ~2 ms every ~760 samples) and the topic depth in lockstep; 0 = the topic '
-        'depth [samples]', -1, 100000)),
-    'executor': executor_parameter(),
-    'latency_log_path': ('', text_descriptor(
-        'Record each sample -> command latency (command for t_k taken here minus the '
-        'measurement of t_k published) and, with the deadline scheduler, how late each sample '
-        'went out; at the end log p50/p99/max and save an (N, 2) .npy of [latency, lateness] '
-        '[us] to this path (NaN = never answered); empty = off')),
-}
-
-
-def parameter_table() -> str:
-    """The README table of the plant node's parameters."""
-    return markdown_parameter_table(PARAMETERS)
-
-
-for _name, (_, _descriptor) in PARAMETERS.items():
-    _descriptor.read_only = _name not in RUNTIME_SETTINGS
 
 
 class PlantNode(Node):
@@ -171,15 +67,14 @@ class PlantNode(Node):
         super().__init__('plant', **kwargs)
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
-        self._check_choice('mode', MODES)
-        self._check_choice('realtime_scheduler', SCHEDULERS)
+        self.mode = self._choice('mode', MODES)
+        realtime_scheduler = self._choice('realtime_scheduler', SCHEDULERS)
         check_executor_name(str(self.get_parameter('executor').value))
         try:
             self.config = PlantConfig(**{
                 f.name: self.get_parameter(f.name).value for f in fields(PlantConfig)})
         except PlantConfigError as error:
             raise PlantConfigError(error.parameter, str(error).split(': ', 1)[1]) from None
-        self.mode = str(self.get_parameter('mode').value)
         self.duration_s = float(self.get_parameter('duration_s').value)
         self.lockstep_timeout_s = float(self.get_parameter('lockstep_timeout_s').value)
 
@@ -190,19 +85,15 @@ class PlantNode(Node):
         self._truth_rows, self._truth_names, self._has_velocity = self._truth_layout(
             int(self.get_parameter('ground_truth_max_coordinates').value))
 
-        self.counters = {
-            'samples': 0, 'lockstep_timeouts': 0, 'deadline_misses': 0, 'late_commands': 0,
-            'rejected_commands': 0, 'clipped_commands': 0, 'overruns': 0}
-        self.done = False
+        self.scheduler = PlantScheduler(ScheduleSettings(
+            mode=self.mode, realtime_scheduler=realtime_scheduler,
+            sample_period_s=self.config.sample_period_s, duration_s=self.duration_s,
+            startup_wait_s=float(self.get_parameter('startup_wait_s').value),
+            startup_settle_s=float(self.get_parameter('startup_settle_s').value)))
+        self.counters = self.scheduler.counters
         self._command_v = 0.0
         self._command_stamp_ns = -1
-        self._waiting_for_start = True
-        self._start_wall = time.monotonic()
-        self._first_sample_wall: float | None = None
-        self._ready_since: float | None = None
-        self._next_tick: float | None = None
-        self._prepared = False        # deadline loop: sample k+1 computed, not yet published
-        self._tick_timer = None
+        self._tick_timer: Any = None
         self._diag_every = max(1, int(round(
             float(self.get_parameter('diagnostics_period_s').value)
             * self.config.sample_rate_hz)))
@@ -213,8 +104,8 @@ class PlantNode(Node):
         if self.latency_log_path:
             capacity = (int(self.duration_s * self.config.sample_rate_hz) + 2
                         if self.duration_s > 0.0 else 1 << 16)
-            # Monotonic [ns] per sample: measurement published, command taken, due time.
-            self._latency_record = np.full((capacity, 3), -1, dtype=np.int64)
+            self._latency_record = LatencyRecorder(
+                self.config.sample_rate_hz, capacity, self.simulation.stamp_ns)
 
         depth = int(self.get_parameter('publisher_depth').value)
         if depth < 0:
@@ -234,8 +125,7 @@ class PlantNode(Node):
         self._answered_ns = {name: -1 for name in self._wait_topics}
         for name in self._wait_topics:
             self.create_subscription(
-                JointState, name, lambda msg, topic=name: self.on_observer(topic, msg),
-                contracts.SAMPLE_QOS)
+                JointState, name, partial(self.on_observer, name), contracts.SAMPLE_QOS)
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
@@ -257,9 +147,7 @@ class PlantNode(Node):
             self._timeout_timer = self.create_timer(
                 self.lockstep_timeout_s, self.on_lockstep_timeout, clock=self._steady)
             self._timeout_timer.cancel()
-            self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
-        else:
-            self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
+        self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
         modal = self.model.modal_parameters()
         self.get_logger().info(
             f'{self.model.name} ({self.model.order} states) built in {self.build_time_s:.3f} s; '
@@ -267,10 +155,11 @@ class PlantNode(Node):
             f'{self.mode} at {self.config.sample_rate_hz:g} Hz')
 
     # -- parameters ----------------------------------------------------------------------
-    def _check_choice(self, name: str, choices: Sequence[str]) -> None:
-        value = self.get_parameter(name).value
-        if value not in choices:
-            raise PlantConfigError(name, f'choose one of {list(choices)}, got {value!r}')
+    def _choice(self, name: str, choices: Sequence[str]) -> str:
+        try:
+            return one_of(name, self.get_parameter(name).value, choices)
+        except ValueError as error:
+            raise PlantConfigError(name, str(error)) from None
 
     def on_validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Refuse runtime changes that would make an invalid configuration."""
@@ -337,29 +226,20 @@ class PlantNode(Node):
 
     def on_start_poll(self) -> None:
         """Wait (bounded by startup_wait_s) for the loop closer, then publish sample 0."""
-        waited = time.monotonic() - self._start_wall
-        limit = float(self.get_parameter('startup_wait_s').value)
-        if self._ready_since is None and self.loop_ready():
-            self._ready_since = time.monotonic()
-        ready = self._ready_since is not None
-        settle = float(self.get_parameter('startup_settle_s').value)
-        if ready and time.monotonic() - self._ready_since < settle and waited < limit + settle:
-            return
-        if not ready and waited < limit:
+        ready = self.scheduler.poll_start(self.loop_ready)
+        if ready is None:
             return
         self._start_timer.cancel()
-        self._waiting_for_start = False
-        self._first_sample_wall = time.monotonic()
         if not ready:
+            limit = self.scheduler.settings.startup_wait_s
             self.get_logger().warning(
                 f'no controller answering {contracts.MEASUREMENT.name} with '
                 f'{contracts.COMMAND.name} after {limit:g} s; starting, holding 0 V')
         self._publish_sample()
-        if self.mode == 'realtime':
-            self._next_tick = time.monotonic() + self.config.sample_period_s
-            if self.get_parameter('realtime_scheduler').value == 'timer':
-                self._tick_timer = self.create_timer(
-                    self.config.sample_period_s, self.on_realtime_tick, clock=self._steady)
+        self.scheduler.sample_zero_published()
+        if self.mode == 'realtime' and not self.scheduler.settings.deadline_loop:
+            self._tick_timer = self.create_timer(
+                self.config.sample_period_s, self.on_realtime_tick, clock=self._steady)
 
     def on_command(self, msg: Any) -> None:
         """Store (realtime) or apply (lockstep) a command (a JointState or its serialised
@@ -373,7 +253,7 @@ class PlantNode(Node):
             return
         current = self.simulation.stamp_ns()
         if self.latency_log_path and stamp_ns <= current:
-            self._record_command(stamp_ns, arrived_ns)
+            self._latency_record.command(stamp_ns, arrived_ns)
         if stamp_ns < current or self.done:
             self.counters['late_commands'] += 1
             return
@@ -395,65 +275,47 @@ class PlantNode(Node):
 
     def _maybe_advance(self) -> None:
         """Lockstep: step once the command and every observer have answered sample k."""
-        if self.mode != 'lockstep' or self._waiting_for_start or self.done:
-            return
-        current = self.simulation.stamp_ns()
-        if self._command_stamp_ns != current:
-            return
-        if any(answered < current for answered in self._answered_ns.values()):
-            return
-        self._timeout_timer.cancel()
-        self._advance()
+        if self.scheduler.lockstep_may_advance(
+                self.simulation.stamp_ns(), self._command_stamp_ns, self._answered_ns.values()):
+            self._timeout_timer.cancel()
+            self._advance()
 
     def on_lockstep_timeout(self) -> None:
         """No command for the current sample in time: hold the last one."""
         self._timeout_timer.cancel()
-        if self.done:
-            return
-        self.counters['lockstep_timeouts'] += 1
-        self._advance()
+        if self.scheduler.lockstep_timed_out():
+            self._advance()
 
     def run(self, executor: Any, timeout_s: float | None = None) -> bool:
         """Spin ``executor`` until the run is done (or ``timeout_s`` of wall time passes).
 
-        In realtime mode with the deadline scheduler this is the loop that keeps time: it
-        publishes each sample at its sample time and, in between, spins the executor only
-        until the reply arrives or the next sample is due (the structure that missed fewest
-        deadlines in perf-notes.md). As soon as the reply to sample k is in, it steps the
-        model and computes sample k+1, then sleeps until t_(k+1) and only publishes it
-        then: the measurement goes out on time instead of a model step later. A reply that
-        has not come by t_(k+1) is a deadline miss and the step uses the held command, as
-        before. Nothing is taken from the middleware between the step and the publication,
-        so no command can answer sample k+1 before it is out. Returns True when the run
-        finished.
+        In realtime mode with the deadline scheduler this is the loop that keeps time
+        (:meth:`PlantScheduler.next_action` decides each step): each sample goes out at its
+        due time; in between the executor is spun only until the reply arrives, and as soon
+        as it is in, the model is stepped and sample k+1 computed, then published when due.
+        Nothing is taken from the middleware between that step and the publication, so no
+        command can answer sample k+1 before it is out. Returns True when the run finished.
         """
-        deadline_loop = (self.mode == 'realtime'
-                         and self.get_parameter('realtime_scheduler').value == 'deadline')
-        limit = None if timeout_s is None else time.monotonic() + timeout_s
+        scheduler = self.scheduler
+        scheduler.begin_run(timeout_s)
+        answered = self._command_answers_current
         while self.context.ok() and not self.done:
-            now = time.monotonic()
-            if limit is not None and now > limit:
-                return False
-            if not deadline_loop or self._next_tick is None:
-                executor.spin_once(timeout_sec=0.05)
-                continue
-            if now >= self._next_tick:
-                self._due_ns = int(self._next_tick * 1e9)
+            action, seconds = scheduler.next_action(answered)
+            if action is Action.SPIN:
+                executor.spin_once(timeout_sec=seconds)
+            elif action is Action.PUBLISH:
+                self._due_ns = int(seconds * 1e9)
                 self.on_realtime_tick()
-                self._next_tick += self.config.sample_period_s
-                if now - self._next_tick > self.config.sample_period_s:
-                    # More than a period behind: keep the sample clock, restart the schedule.
-                    self.counters['overruns'] += 1
-                    self._next_tick = now + self.config.sample_period_s
-                continue
-            if self._prepared:
-                time.sleep(self._next_tick - now)
-                continue
-            if self._command_stamp_ns == self.simulation.stamp_ns():
+            elif action is Action.SLEEP:
+                time.sleep(seconds)
+            elif action is Action.PREPARE:
                 self._prepare_next()
-                continue
-            executor.spin_once(timeout_sec=self._next_tick - now)
+            else:
+                return False
         return self.done
+
+    def _command_answers_current(self) -> bool:
+        return self._command_stamp_ns == self.simulation.stamp_ns()
 
     def _prepare_next(self) -> None:
         """Deadline loop: the reply to sample k is in; step and compute sample k+1 now."""
@@ -462,19 +324,15 @@ class PlantNode(Node):
         if applied != commanded * self.config.amplifier_gain:
             self.counters['clipped_commands'] += 1
         self.simulation.sample()
-        self._prepared = True
 
     def on_realtime_tick(self) -> None:
         """Step with the latest command; count a miss if it does not answer sample k (a
         sample the deadline loop prepared is only published)."""
         if self.done:
             return
-        if self._prepared:
-            self._prepared = False
+        if self.scheduler.tick(self._command_answers_current()):
             self._publish_sample()
             return
-        if self._command_stamp_ns != self.simulation.stamp_ns():
-            self.counters['deadline_misses'] += 1
         self._advance()
 
     def _advance(self) -> None:
@@ -486,8 +344,7 @@ class PlantNode(Node):
 
     def _publish_sample(self) -> None:
         sim = self.simulation
-        if self.duration_s > 0.0 and sim.index * self.config.sample_period_s > (
-                self.duration_s + 0.5 * self.config.sample_period_s):
+        if self.scheduler.past_end(sim.index):
             self._finish()
             return
         sample = sim.sample()
@@ -503,7 +360,7 @@ class PlantNode(Node):
         count = len(self._truth_names)
         self._publish_state(self._write_state(
             stamp, rows[:count], velocity=rows[count:] if self._has_velocity else None))
-        self.counters['samples'] += 1
+        self.scheduler.published()
         if sample.index % self._diag_every == 0:
             self._publish_diagnostics(stamp)
         if lockstep:
@@ -514,11 +371,11 @@ class PlantNode(Node):
     def _publish_measurement(self, sample: Any) -> None:
         message = self._write_measurement(sample.stamp_ns, sample.measured)
         if self.latency_log_path:
-            self._record_publish(sample.index)
+            self._latency_record.published(sample.index, self._due_ns)
         self._publish_measurement_bytes(message)
 
     def _finish(self) -> None:
-        self.done = True
+        self.scheduler.finish()
         if self.mode == 'lockstep':
             self._timeout_timer.cancel()
         elif self._tick_timer is not None:
@@ -542,56 +399,28 @@ class PlantNode(Node):
                 and acked
         return acked
 
-    # -- latency record ---------------------------------------------------------------------
-    def _record_publish(self, index: int) -> None:
-        record = self._latency_record
-        if index >= record.shape[0]:
-            grown = np.full((2 * record.shape[0], 3), -1, dtype=np.int64)
-            grown[:record.shape[0]] = record
-            self._latency_record = record = grown
-        record[index, 0] = time.monotonic_ns()
-        record[index, 2] = self._due_ns
+    @property
+    def done(self) -> bool:
+        """True once the run has ended (``duration_s`` reached)."""
+        return self.scheduler.done
 
-    def _record_command(self, stamp_ns: int, arrived_ns: int) -> None:
-        index = int(round(stamp_ns * self.config.sample_rate_hz * 1e-9))
-        record = self._latency_record
-        if (index < record.shape[0] and record[index, 1] < 0
-                and self.simulation.stamp_ns(index) == stamp_ns):
-            record[index, 1] = arrived_ns
-
-    def latency_us(self) -> np.ndarray:
+    def latency_us(self) -> NDArray[np.float64]:
         """(N, 2) per published sample: [sample -> command latency, lateness of the
         publication after its due time (deadline scheduler only)] [us]; NaN where unknown
         (no command came, or no due time)."""
-        published, arrived, due = self._latency_record[:self.counters['samples']].T
-        latency = np.where(arrived >= 0, (arrived - published) * 1e-3, np.nan)
-        lateness = np.where(due >= 0, (published - due) * 1e-3, np.nan)
-        return np.column_stack([latency, lateness])
+        return self._latency_record.latency_us(self.counters['samples'])
 
     def write_latency(self, path: str) -> str:
         """Save :meth:`latency_us` to ``path`` (.npy) and return its summary as text."""
-        table = self.latency_us()
-        np.save(path, table)
-        latency = table[:, 0]
-        answered = latency[np.isfinite(latency)]
-        if answered.size == 0:
-            return f'latency_us none answered ({path})'
-        p50, p99 = np.percentile(answered, [50, 99])
-        return (f'latency_us p50 {p50:.0f} p99 {p99:.0f} max {answered.max():.0f} '
-                f'unanswered {latency.size - answered.size} ({path})')
+        return self._latency_record.write(path, self.counters['samples'])
 
     def wall_rate(self) -> tuple[float, float]:
         """(wall time since sample 0 [s], samples per wall second)."""
-        if self._first_sample_wall is None:
-            return 0.0, 0.0
-        wall = time.monotonic() - self._first_sample_wall
-        return wall, (self.counters['samples'] - 1) / wall if wall > 0 else 0.0
+        return self.scheduler.wall_rate()
 
     def summary(self) -> str:
         """Counters and wall-clock rate as one line."""
-        wall, rate = self.wall_rate()
-        counters = ', '.join(f'{k} {v}' for k, v in self.counters.items())
-        return f'{counters}, wall_time_s {wall:.3f}, steps_per_second {rate:.1f}'
+        return self.scheduler.summary()
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:
         problems = (self.counters['lockstep_timeouts'] + self.counters['deadline_misses']

@@ -1,0 +1,122 @@
+"""The plant node's parameters: names, defaults, descriptions with units, ranges.
+
+:data:`PARAMETERS` is what the node declares; :func:`parameter_table` renders it for the
+docs. Only :data:`RUNTIME_SETTINGS` may change while the node runs; the rest is read-only.
+"""
+
+from __future__ import annotations
+
+from beam_msgs_py.params import (
+    float_descriptor,
+    int_descriptor,
+    markdown_parameter_table,
+    ParameterSpecs,
+    text_descriptor,
+)
+from beam_msgs_py.static_executor import executor_parameter
+
+from beam_plant.plant import PlantConfig
+from beam_plant.presets import PRESETS
+from beam_plant.properties import BeamProperties
+
+LENGTH_M = BeamProperties().length
+"""Beam length L [m], the upper bound of the positions and the submersion depth."""
+
+# Settings that may change while running; all others are structural (read-only).
+RUNTIME_SETTINGS = (
+    'tip_noise_std_m', 'strain_noise_std', 'tip_quantum_m', 'strain_quantum',
+    'amplifier_gain', 'voltage_min_v', 'voltage_max_v')
+
+PARAMETERS: ParameterSpecs = {
+    'model': ('galerkin', text_descriptor(
+        "Plant model: 'galerkin', 'fd', 'reduced' (balanced truncation of fd) or a preset: "
+        + ', '.join(PRESETS))),
+    'modes': (2, int_descriptor('Galerkin modes [-]', 1, 6)),
+    'nodes': (10, int_descriptor('Finite-difference nodes K [-] (fd, reduced)', 4, 2000)),
+    'reduced_order': (4, int_descriptor('Balanced-truncation order r [-] (reduced)', 1, 4000)),
+    'sample_rate_hz': (800.0, float_descriptor('Sample rate f_s [Hz]', 1e-3, 1e6)),
+    'submerged_length_m': (0.0, float_descriptor(
+        'Submersion depth from the free end [m]', 0.0, LENGTH_M)),
+    'tip_release_m': (0.01, float_descriptor(
+        'Initial tip displacement, released from rest [m]', -0.1, 0.1)),
+    'release_shape': ('static', text_descriptor(
+        "Initial deflected shape: 'static' (tip-load shape) or 'thesis' ((2.113) collocation "
+        'for galerkin, linear profile for fd)')),
+    'patch_start_m': (PlantConfig.patch_start_m, float_descriptor(
+        'Piezo patch start x_a [m]', 0.0, LENGTH_M)),
+    'patch_end_m': (PlantConfig.patch_end_m, float_descriptor(
+        'Piezo patch end x_b [m]', 0.0, LENGTH_M)),
+    'gauge_position_m': (PlantConfig.gauge_position_m, float_descriptor(
+        'Strain gauge position [m]', 0.0, LENGTH_M)),
+    'added_mass_coefficient': (PlantConfig.added_mass_coefficient, float_descriptor(
+        'Added-mass coefficient C_a of m_a = C_a rho_d A (2.58) [-]', 0.0, 1e4)),
+    'fluid_gap_m': (PlantConfig.fluid_gap_m, float_descriptor(
+        'Beam-to-wall gap w0 of the squeeze film (2.66) [m]', 1e-6, 10.0)),
+    'tip_noise_std_m': (0.0, float_descriptor('Tip displacement noise std [m]', 0.0, 1.0)),
+    'strain_noise_std': (0.0, float_descriptor('Gauge strain noise std [-]', 0.0, 1.0)),
+    'tip_quantum_m': (0.0, float_descriptor(
+        'Tip displacement quantum, 0 = none [m]', 0.0, 1.0)),
+    'strain_quantum': (0.0, float_descriptor(
+        'ADC strain quantum (LSB), 0 = none [-]', 0.0, 1.0)),
+    'noise_seed': (0, int_descriptor('Seed of the noise generator [-]', 0, 2 ** 31 - 1)),
+    'amplifier_gain': (1.0, float_descriptor(
+        'Amplifier gain, applied = gain * command [V/V]', 1e-6, 1e3)),
+    'voltage_min_v': (-100.0, float_descriptor('Lower piezo voltage limit [V]', -1e4, 1e4)),
+    'voltage_max_v': (250.0, float_descriptor('Upper piezo voltage limit [V]', -1e4, 1e4)),
+    'disturbance_step_v': (0.0, float_descriptor(
+        'Injected input disturbance: step size, added after the voltage limits and not '
+        'reported (a matched unknown force; F_w = b1 d on a one-mode model) [V]', -1e4, 1e4)),
+    'disturbance_step_time_s': (0.0, float_descriptor(
+        'Simulated time the disturbance step starts [s]', 0.0, 1e7)),
+    'disturbance_sine_amplitude_v': (0.0, float_descriptor(
+        'Injected input disturbance: sine amplitude [V]', -1e4, 1e4)),
+    'disturbance_sine_frequency_hz': (0.0, float_descriptor(
+        'Injected input disturbance: sine frequency [Hz]', 0.0, 1e5)),
+    'mode': ('lockstep', text_descriptor("Scheduling: 'lockstep' or 'realtime'")),
+    'realtime_scheduler': ('deadline', text_descriptor(
+        "Realtime only: 'deadline' (sleep until each sample time, spin for the reply in "
+        "between; needs PlantNode.run) or 'timer' (an rclpy steady-clock timer)")),
+    'lockstep_timeout_s': (0.5, float_descriptor(
+        'Lockstep: wall time to wait for a command before holding the last one [s]',
+        1e-4, 3600.0)),
+    'startup_wait_s': (5.0, float_descriptor(
+        'Wall time to wait for a measurement subscriber before the first sample [s]',
+        0.0, 3600.0)),
+    'lockstep_wait_topics': ('', text_descriptor(
+        'Lockstep: comma-separated stamped topics (e.g. an estimator output) whose answer '
+        'to sample k must also arrive before sample k+1, so slow observers never fall '
+        'behind; empty = the command only')),
+    'min_measurement_subscribers': (1, int_descriptor(
+        'Before sample 0, wait (up to startup_wait_s) for this many matched measurement '
+        'subscribers (controller, estimators, recorder) [-]', 0, 1000)),
+    'startup_settle_s': (0.2, float_descriptor(
+        'Wall time between the loop being ready and sample 0, for the other nodes to '
+        'match each other [s]', 0.0, 60.0)),
+    'duration_s': (0.0, float_descriptor(
+        'Simulated time after which the node stops, 0 = run on [s]', 0.0, 1e7)),
+    'ground_truth_max_coordinates': (64, int_descriptor(
+        'At most this many coordinates on the ground-truth state topic (evenly spaced '
+        'subset for large FD models) [-]', 1, 10000)),
+    'diagnostics_period_s': (1.0, float_descriptor(
+        'Simulated time between diagnostics [s]', 1e-3, 1e6)),
+    'publisher_depth': (-1, int_descriptor(
+        'Writer-side history of the per-sample topics (measurement, true output and state); '
+        'subscribers keep their own 5000. -1 = 200 in realtime mode (a deep reliable writer '
+        'stalls ~2 ms every ~760 samples) and the topic depth in lockstep; 0 = the topic '
+        'depth [samples]', -1, 100000)),
+    'executor': executor_parameter(),
+    'latency_log_path': ('', text_descriptor(
+        'Record each sample -> command latency (command for t_k taken here minus the '
+        'measurement of t_k published) and, with the deadline scheduler, how late each sample '
+        'went out; at the end log p50/p99/max and save an (N, 2) .npy of [latency, lateness] '
+        '[us] to this path (NaN = never answered); empty = off')),
+}
+
+
+def parameter_table() -> str:
+    """The README table of the plant node's parameters."""
+    return markdown_parameter_table(PARAMETERS)
+
+
+for _name, (_, _descriptor) in PARAMETERS.items():
+    _descriptor.read_only = _name not in RUNTIME_SETTINGS
