@@ -63,6 +63,7 @@ from functools import cache
 import math
 import operator
 
+from beam_msgs_py.checks import integer_in_range
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
@@ -236,17 +237,6 @@ def _segments(setup: BeamSetup) -> list[tuple[float, float]]:
     return [(0.0, length)]
 
 
-def _check_modes(n_modes: int) -> int:
-    try:
-        count = operator.index(n_modes)
-    except TypeError:
-        raise ValueError(f'n_modes must be an integer in 1..{MAX_MODES}, got {n_modes!r}'
-                         ) from None
-    if isinstance(n_modes, bool) or not 1 <= count <= MAX_MODES:
-        raise ValueError(f'n_modes must be an integer in 1..{MAX_MODES}, got {n_modes!r}')
-    return count
-
-
 def galerkin_second_order(n_modes: int, setup: BeamSetup = DEFAULT_SETUP) -> SecondOrderModel:
     """M, C, K, z of (2.97)-(2.100) and the output rows, by Gauss-Legendre quadrature.
 
@@ -263,7 +253,7 @@ def galerkin_second_order(n_modes: int, setup: BeamSetup = DEFAULT_SETUP) -> Sec
         In the modal coordinates eta [m]: M [kg], C [N s/m], K [N/m], z [N/V]; output rows
         W_i(L) (tip [m per unit eta]) and (h/2) W_i''(x_gauge) (surface strain [-]).
     """
-    n = _check_modes(n_modes)
+    n = integer_in_range('n_modes', n_modes, 1, MAX_MODES)
     beam = setup.beam
     length = beam.length
     mass_dry = beam.mass_per_length
@@ -344,7 +334,7 @@ def collocation_release(n_modes: int, length: float) -> NDArray[np.float64]:
     ndarray, shape (n,)
         eta(0) [m per m of tip release].
     """
-    n = _check_modes(n_modes)
+    n = integer_in_range('n_modes', n_modes, 1, MAX_MODES)
     points = length * np.arange(1, n + 1) / n
     matrix = _shapes(n, points, length, 0).T
     return np.linalg.solve(matrix, points / length)
@@ -384,7 +374,7 @@ def galerkin_model(n_modes: int, setup: BeamSetup = DEFAULT_SETUP,
     ValueError
         If ``n_modes`` is outside 1..6 or ``release_shape`` is unknown.
     """
-    n = _check_modes(n_modes)
+    n = integer_in_range('n_modes', n_modes, 1, MAX_MODES)
     if release_shape not in RELEASE_SHAPES:
         raise ValueError(
             f'release_shape must be one of {list(RELEASE_SHAPES)}, got {release_shape!r}')

@@ -8,14 +8,21 @@ chain sample by sample; the node only schedules it, and offline code reuses it d
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 import math
 
+from beam_msgs_py.checks import (
+    integer_in_range,
+    nonnegative_number,
+    one_of,
+    positive_number,
+)
 import numpy as np
 from numpy.typing import NDArray
 
 from beam_plant.finite_difference import finite_difference_model
-from beam_plant.galerkin import galerkin_model
+from beam_plant.galerkin import galerkin_model, MAX_MODES
 from beam_plant.model import LinearBeamModel
 from beam_plant.presets import make_preset, PRESETS
 from beam_plant.properties import (
@@ -127,31 +134,31 @@ class PlantConfig:
         return PlantConfig(**values)  # type: ignore[arg-type]
 
 
+def _named(name: str, check: Callable[..., object], value: object, *limits: object) -> None:
+    """Run a :mod:`beam_msgs_py.checks` validator; its error names the setting."""
+    try:
+        check(name, value, *limits)
+    except ValueError as error:
+        raise PlantConfigError(name, str(error)) from None
+
+
 def validate_config(cfg: PlantConfig) -> None:
     """Raise :class:`PlantConfigError` naming the first invalid setting."""
     length = BeamProperties().length
-    valid_models = PHYSICAL_MODELS + tuple(PRESETS)
-    if cfg.model not in valid_models:
-        raise PlantConfigError(
-            'model', f'unknown model or preset {cfg.model!r}; choose one of {list(valid_models)}')
-    if not 1 <= cfg.modes <= 6:
-        raise PlantConfigError('modes', f'must be 1..6, got {cfg.modes}')
+    _named('model', one_of, cfg.model, PHYSICAL_MODELS + tuple(PRESETS))
+    _named('modes', integer_in_range, cfg.modes, 1, MAX_MODES)
     if cfg.nodes < 4:
         raise PlantConfigError('nodes', f'the FD model needs K >= 4 nodes, got {cfg.nodes}')
-    if cfg.model == 'reduced' and not 1 <= cfg.reduced_order <= 2 * cfg.nodes:
-        raise PlantConfigError(
-            'reduced_order', f'must be 1..2*nodes = {2 * cfg.nodes}, got {cfg.reduced_order}')
-    if not (math.isfinite(cfg.sample_rate_hz) and cfg.sample_rate_hz > 0.0):
-        raise PlantConfigError('sample_rate_hz', f'must be > 0 Hz, got {cfg.sample_rate_hz}')
+    if cfg.model == 'reduced':
+        _named('reduced_order', integer_in_range, cfg.reduced_order, 1, 2 * cfg.nodes)
+    _named('sample_rate_hz', positive_number, cfg.sample_rate_hz)
     if not 0.0 <= cfg.submerged_length_m <= length:
         raise PlantConfigError(
             'submerged_length_m', f'must lie in [0, L = {length}] m, got {cfg.submerged_length_m}')
     if not (math.isfinite(cfg.tip_release_m) and abs(cfg.tip_release_m) <= 0.1):
         raise PlantConfigError(
             'tip_release_m', f'must be finite with |d| <= 0.1 m, got {cfg.tip_release_m}')
-    if cfg.release_shape not in RELEASE_SHAPES:
-        raise PlantConfigError(
-            'release_shape', f'choose one of {list(RELEASE_SHAPES)}, got {cfg.release_shape!r}')
+    _named('release_shape', one_of, cfg.release_shape, RELEASE_SHAPES)
     if not 0.0 <= cfg.patch_start_m < cfg.patch_end_m <= length:
         raise PlantConfigError(
             'patch_start_m', f'need 0 <= patch_start_m < patch_end_m <= L = {length} m, got '
@@ -159,16 +166,11 @@ def validate_config(cfg: PlantConfig) -> None:
     if not 0.0 <= cfg.gauge_position_m < length:
         raise PlantConfigError(
             'gauge_position_m', f'must lie in [0, L = {length}) m, got {cfg.gauge_position_m}')
-    if cfg.added_mass_coefficient < 0.0:
-        raise PlantConfigError('added_mass_coefficient', 'must be >= 0')
-    if not cfg.fluid_gap_m > 0.0:
-        raise PlantConfigError('fluid_gap_m', f'must be > 0 m, got {cfg.fluid_gap_m}')
+    _named('added_mass_coefficient', nonnegative_number, cfg.added_mass_coefficient)
+    _named('fluid_gap_m', positive_number, cfg.fluid_gap_m)
     for name in ('tip_noise_std_m', 'strain_noise_std', 'tip_quantum_m', 'strain_quantum'):
-        value = getattr(cfg, name)
-        if not (math.isfinite(value) and value >= 0.0):
-            raise PlantConfigError(name, f'must be finite and >= 0, got {value}')
-    if not (math.isfinite(cfg.amplifier_gain) and cfg.amplifier_gain > 0.0):
-        raise PlantConfigError('amplifier_gain', f'must be > 0, got {cfg.amplifier_gain}')
+        _named(name, nonnegative_number, getattr(cfg, name))
+    _named('amplifier_gain', positive_number, cfg.amplifier_gain)
     if not (math.isfinite(cfg.voltage_min_v) and math.isfinite(cfg.voltage_max_v)
             and cfg.voltage_min_v < cfg.voltage_max_v):
         raise PlantConfigError(
@@ -179,9 +181,7 @@ def validate_config(cfg: PlantConfig) -> None:
         if not (math.isfinite(value) and abs(value) <= 1e4):
             raise PlantConfigError(name, f'must be finite with |d| <= 1e4 V, got {value}')
     for name in ('disturbance_step_time_s', 'disturbance_sine_frequency_hz'):
-        value = getattr(cfg, name)
-        if not (math.isfinite(value) and value >= 0.0):
-            raise PlantConfigError(name, f'must be finite and >= 0, got {value}')
+        _named(name, nonnegative_number, getattr(cfg, name))
 
 
 def disturbance_v(cfg: PlantConfig, time_s: float) -> float:
@@ -282,7 +282,7 @@ class PlantSimulation:
         The command passes the actuator chain (gain, then clipping to the limits).
         """
         self.sample()
-        applied = self.actuator.apply(command_v)
+        applied = float(self.actuator.apply(command_v))
         if self._disturbed:
             time_s = self.index / self.config.sample_rate_hz
             self.simulator.step(applied + disturbance_v(self.config, time_s))

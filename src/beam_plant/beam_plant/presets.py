@@ -2,23 +2,23 @@
 
 Each preset is a modal model in the coordinates eta of (2.92), x = [eta, eta'], with unit
 modal masses, so that eta_i'' + c_i eta_i' + k_i eta_i = b_i u with the published k_i
-[1/s^2], c_i [1/s] and b_i [m/(s^2 V)]. The tip row is the published one, W_i(L) = 2 (-1)^i.
-The thesis prints no strain output for these models; their strain row is that of the
-physical mode shapes, (h/2) W_i''(x_gauge) for the default
+[1/s^2], c_i [1/s] and b_i [m/(s^2 V)] of :mod:`beam_msgs_py.thesis`, and the published tip
+row W_i(L) = 2 (-1)^i. The thesis prints no strain output for these models; their strain
+row is that of the physical mode shapes, (h/2) W_i''(x_gauge) for the default
 :class:`~beam_plant.properties.BeamSetup`. The release states are the published ones for a
 0.01 m tip release, scaled to a 1 m release. The input gains keep the published signs,
 which make the static tip deflection negative for a positive voltage, the opposite of the
 physical model (see the input-sign note in :mod:`beam_plant.galerkin`).
 
-=================== ========== ======================================================
-name                 equation   content
-=================== ========== ======================================================
-'thesis_one_mode'     (2.110)    1 mode: 1532.98, 1.62, 9.64; x(0) = [-0.005, 0]
-'thesis_two_mode'     (2.112)    2 modes: adds 60207, 1.62, 16.1493
-'thesis_three_mode'   (2.116)    3 modes: adds 472020, 1.62, -16.1722
-'thesis_io_two_mode'            (4.25)     2 modes from omega, zeta, b_bar of (4.3)
-'ch3_one_mode'       (3.2)      Theta1 = 0.83, Theta2 = 1600, b11 = 9.64 (assumed)
-=================== ========== ======================================================
+=====================  =========  ==============================================
+name                   equation   content
+=====================  =========  ==============================================
+'thesis_one_mode'      (2.110)    one mode, released as (2.111)
+'thesis_two_mode'      (2.112)    two modes, released as (2.115)
+'thesis_three_mode'    (2.116)    three modes, released as (2.119)
+'thesis_io_two_mode'   (4.25)     two modes from omega, zeta, b_bar of (4.3)
+'ch3_one_mode'         (3.2)      Theta1, Theta2 of Section 3.3.1.1, b11 assumed
+=====================  =========  ==============================================
 """
 
 from __future__ import annotations
@@ -27,9 +27,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from beam_msgs_py.thesis import (
+    CH3_DAMPING_PER_S,
+    CH3_INPUT_GAIN,
+    CH3_STIFFNESS_PER_S2,
     IO_MODEL_DAMPING_RATIO,
     IO_MODEL_INPUT_GAIN,
     IO_MODEL_NATURAL_FREQUENCY_RAD_S,
+    ONE_MODE_MODEL,
+    PUBLISHED_RELEASE_M,
+    PublishedModalModel,
+    THREE_MODE_MODEL,
+    TWO_MODE_MODEL,
 )
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,10 +46,6 @@ from scipy.signal import ss2tf
 from beam_plant.galerkin import DEFAULT_SETUP, mode_shape
 from beam_plant.model import LinearBeamModel, SecondOrderModel, TIP_ROW
 from beam_plant.properties import BeamSetup
-
-PUBLISHED_RELEASE_M = 0.01
-"""Tip release [m] for which the thesis prints its initial states."""
-
 
 
 def modal_strain_row(n_modes: int, setup: BeamSetup = DEFAULT_SETUP) -> NDArray[np.float64]:
@@ -79,57 +83,62 @@ def _modal_model(name: str, stiffness: ArrayLike, damping: ArrayLike, input_gain
         unit_release_state=release, second_order=second_order, description=description)
 
 
-def thesis_one_mode() -> LinearBeamModel:
-    """(2.110): x2' = -1532.98 x1 - 1.62 x2 + 9.64 u, tip = -2 x1; x(0) = [-0.005, 0] (2.111)."""
+def _published(name: str, published: PublishedModalModel, description: str
+               ) -> LinearBeamModel:
     return _modal_model(
-        'thesis_one_mode', [1532.98], [1.62], [9.64], [-2.0], [-0.005, 0.0],
-        'one-mode Galerkin model as published, (2.110)-(2.111)')
+        name, published.stiffness_per_s2, published.damping_per_s, published.input_gain,
+        published.tip_mode_shape, published.release_state, description)
+
+
+def thesis_one_mode() -> LinearBeamModel:
+    """(2.110) as published, released as (2.111): :data:`beam_msgs_py.thesis.ONE_MODE_MODEL`."""
+    return _published('thesis_one_mode', ONE_MODE_MODEL,
+                      'one-mode Galerkin model as published, (2.110)-(2.111)')
 
 
 def thesis_two_mode() -> LinearBeamModel:
-    """(2.112): stiffness 1532.98, 60207; damping 1.62; input 9.64, 16.1493; (2.115) release."""
-    return _modal_model(
-        'thesis_two_mode', [1532.98, 60207.0], [1.62, 1.62], [9.64, 16.1493], [-2.0, 2.0],
-        [-0.0058, -0.0008, 0.0, 0.0],
-        'two-mode Galerkin model as published, (2.112), release (2.115)')
+    """(2.112) as published, released as (2.115): :data:`beam_msgs_py.thesis.TWO_MODE_MODEL`."""
+    return _published('thesis_two_mode', TWO_MODE_MODEL,
+                      'two-mode Galerkin model as published, (2.112), release (2.115)')
 
 
 def thesis_three_mode() -> LinearBeamModel:
-    """(2.116): adds 472020, 1.62 and input -16.1722; tip -2, 2, -2; (2.119) release."""
-    return _modal_model(
-        'thesis_three_mode', [1532.98, 60207.0, 472020.0], [1.62, 1.62, 1.62],
-        [9.64, 16.1493, -16.1722], [-2.0, 2.0, -2.0],
-        [-0.0057, -0.0009, -0.0002, 0.0, 0.0, 0.0],
-        'three-mode Galerkin model as published, (2.116), release (2.119)')
+    """(2.116) as published, released as (2.119): :data:`beam_msgs_py.thesis.THREE_MODE_MODEL`.
+    """
+    return _published('thesis_three_mode', THREE_MODE_MODEL,
+                      'three-mode Galerkin model as published, (2.116), release (2.119)')
 
 
 def thesis_io_two_mode() -> LinearBeamModel:
     """The two-mode model (4.2)-(4.3) behind the I/O model (4.25).
 
-    k_bar_i = -omega_i^2, c_bar_i = -2 zeta_i omega_i with omega = 39.1533, 245.3711 rad/s,
-    zeta = 0.0207, 0.13 and b_bar = 9.64, 16.1493; C_bar = [-2, 2, 0, 0]. Its transfer
-    function (4.4)-(4.5) has the coefficients printed in (4.25). Release as (2.115).
+    k_bar_i = -omega_i^2, c_bar_i = -2 zeta_i omega_i with the published omega_i, zeta_i and
+    b_bar_i (``IO_MODEL_*`` of :mod:`beam_msgs_py.thesis`); C_bar = [-2, 2, 0, 0] as in
+    (2.112). Its transfer function (4.4)-(4.5) has the coefficients printed in (4.25).
+    Released as (2.115).
     """
     omega = np.array(IO_MODEL_NATURAL_FREQUENCY_RAD_S)
     zeta = np.array(IO_MODEL_DAMPING_RATIO)
     return _modal_model(
-        'thesis_io_two_mode', omega ** 2, 2.0 * zeta * omega, IO_MODEL_INPUT_GAIN, [-2.0, 2.0],
-        [-0.0058, -0.0008, 0.0, 0.0],
+        'thesis_io_two_mode', omega ** 2, 2.0 * zeta * omega, IO_MODEL_INPUT_GAIN,
+        TWO_MODE_MODEL.tip_mode_shape, TWO_MODE_MODEL.release_state,
         'two-mode model (4.3) of the I/O model (4.25), release (2.115)')
 
 
 def ch3_one_mode() -> LinearBeamModel:
-    """The one-mode simulation plant of Ch. 3, (3.2): x2' = -0.83 x2 - 1600 x1 + b11 u.
+    """The one-mode simulation plant of Ch. 3, (3.2): x2' = -Theta1 x2 - Theta2 x1 + b11 u.
 
-    Theta1 = c11/m11 = 0.83 [1/s] and Theta2 = k11/m11 = 1600 [1/s^2] are the values of
-    Section 3.3.1.1. The thesis does not print b11 = z1/m11 for Ch. 3; the 9.64 of (2.110)
-    is assumed. (3.2) outputs y = x1 = eta; here the tip row is W_1(L) eta = -2 x1, so that
-    row 0 is the tip displacement like every other model. Release as (2.111).
+    Theta1 = c11/m11 [1/s] and Theta2 = k11/m11 [1/s^2] are the values of Section 3.3.1.1
+    (``CH3_*`` of :mod:`beam_msgs_py.thesis`). The thesis does not print b11 = z1/m11 for
+    Ch. 3; the input gain of (2.110) is assumed. (3.2) outputs y = x1 = eta; here the tip
+    row is W_1(L) eta of (2.110), so that row 0 is the tip displacement like every other
+    model. Released as (2.111).
     """
     return _modal_model(
-        'ch3_one_mode', [1600.0], [0.83], [9.64], [-2.0], [-0.005, 0.0],
-        'one-mode estimation plant of Ch. 3, (3.2) with Theta = (0.83, 1600), b11 = 9.64 '
-        'assumed from (2.110)')
+        'ch3_one_mode', [CH3_STIFFNESS_PER_S2], [CH3_DAMPING_PER_S], [CH3_INPUT_GAIN],
+        ONE_MODE_MODEL.tip_mode_shape, ONE_MODE_MODEL.release_state,
+        f'one-mode estimation plant of Ch. 3, (3.2) with Theta = ({CH3_DAMPING_PER_S:g}, '
+        f'{CH3_STIFFNESS_PER_S2:g}), b11 = {CH3_INPUT_GAIN:g} assumed from (2.110)')
 
 
 PRESETS: dict[str, Callable[[], LinearBeamModel]] = {
@@ -219,14 +228,16 @@ def io_coefficients(model: LinearBeamModel) -> IOCoefficients:
 
 
 def io_coefficients_from_modes(natural_frequency: ArrayLike, damping_ratio: ArrayLike,
-                               input_gain: ArrayLike) -> IOCoefficients:
-    """(4.5) from the modal parameters of (4.3), with tip coefficients W_i(L) = 2 (-1)^i.
+                               input_gain: ArrayLike,
+                               tip_mode_shape: ArrayLike = TWO_MODE_MODEL.tip_mode_shape
+                               ) -> IOCoefficients:
+    """(4.5) from the modal parameters of (4.3) and the tip row C_bar = [w1, w2, 0, 0].
 
-    k_bar_i = -omega_i^2, c_bar_i = -2 zeta_i omega_i, and with C_bar = [-2, 2, 0, 0]:
-    b2 = 2 b_bar2 - 2 b_bar1, b1 = 2 b_bar1 c_bar2 - 2 b_bar2 c_bar1,
-    b0 = 2 b_bar1 k_bar2 - 2 b_bar2 k_bar1, a3 = -c_bar1 - c_bar2,
+    k_bar_i = -omega_i^2, c_bar_i = -2 zeta_i omega_i, and with w_i = W_i(L):
+    b2 = w1 b_bar1 + w2 b_bar2, b1 = -w1 b_bar1 c_bar2 - w2 b_bar2 c_bar1,
+    b0 = -w1 b_bar1 k_bar2 - w2 b_bar2 k_bar1, a3 = -c_bar1 - c_bar2,
     a2 = -k_bar1 - k_bar2 + c_bar1 c_bar2, a1 = c_bar1 k_bar2 + k_bar1 c_bar2,
-    a0 = k_bar1 k_bar2.
+    a0 = k_bar1 k_bar2; the published w = (-2, 2) gives the printed form of (4.5).
 
     Parameters
     ----------
@@ -236,17 +247,21 @@ def io_coefficients_from_modes(natural_frequency: ArrayLike, damping_ratio: Arra
         zeta_1, zeta_2 [-].
     input_gain : array_like, shape (2,)
         b_bar_1, b_bar_2 [m/(s^2 V)].
+    tip_mode_shape : array_like, shape (2,)
+        W_1(L), W_2(L) [-]; the published (-2, 2) by default.
     """
     omega = np.asarray(natural_frequency, dtype=float)
     zeta = np.asarray(damping_ratio, dtype=float)
     gain = np.asarray(input_gain, dtype=float)
-    if omega.shape != (2,) or zeta.shape != (2,) or gain.shape != (2,):
+    tip = np.asarray(tip_mode_shape, dtype=float)
+    if omega.shape != (2,) or zeta.shape != (2,) or gain.shape != (2,) or tip.shape != (2,):
         raise ValueError('(4.5) needs exactly two modes')
     k1, k2 = -omega ** 2
     c1, c2 = -2.0 * zeta * omega
     b_bar1, b_bar2 = gain
+    w1, w2 = tip
     return IOCoefficients(
         a3=float(-c1 - c2), a2=float(-k1 - k2 + c1 * c2), a1=float(c1 * k2 + k1 * c2),
-        a0=float(k1 * k2), b2=float(2.0 * b_bar2 - 2.0 * b_bar1),
-        b1=float(2.0 * b_bar1 * c2 - 2.0 * b_bar2 * c1),
-        b0=float(2.0 * b_bar1 * k2 - 2.0 * b_bar2 * k1))
+        a0=float(k1 * k2), b2=float(w2 * b_bar2 + w1 * b_bar1),
+        b1=float(-w1 * b_bar1 * c2 - w2 * b_bar2 * c1),
+        b0=float(-w1 * b_bar1 * k2 - w2 * b_bar2 * k1))

@@ -1,8 +1,10 @@
 """Physical data of the beam, the piezo patch, the strain gauge and the fluid.
 
-Values default to Tables 1.1 and 1.2 of the thesis. Where the thesis gives no value (patch
-and gauge positions, fluid gap), the default is a documented choice, and every value is a
-field that a caller can override.
+Source: the thesis (Bin Wang, PhD thesis, 2022), Table 1.1 (material properties of the
+beam: rho, A, E, I, C, L) and Table 1.2 (material data of the piezo ceramics: E_p, d31,
+r_a). Each value is defined once, as the default of its field below. Where the thesis gives
+no value (patch and gauge positions, fluid gap, added-mass coefficient), the default is a
+documented choice, and every value is a field that a caller can override.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import math
 
 @dataclass(frozen=True)
 class BeamProperties:
-    """Steel cantilever beam, Table 1.1.
+    """Steel cantilever beam; the defaults are Table 1.1 of the thesis.
 
     Attributes
     ----------
@@ -73,7 +75,7 @@ class BeamProperties:
 
 @dataclass(frozen=True)
 class PiezoPatch:
-    """Piezo actuator (Table 1.2) and its position, (2.18)-(2.21).
+    """Piezo actuator and its position, (2.18)-(2.21); E_p, d31, r_a are Table 1.2.
 
     The patch covers ``start_m <= x <= end_m`` (x from the clamp). The thesis does not give
     the position; the default puts the 61 mm patch 10 mm from the clamp.
@@ -123,6 +125,10 @@ class StrainGauge:
     position_m: float = 0.09
 
 
+SECTION_WIDTH_M = 0.08
+"""Nominal width b of the 80 mm x 1 mm section (A of Table 1.1 over h = 1 mm) [m]."""
+
+
 @dataclass(frozen=True)
 class FluidProperties:
     """Water and the submerged length, (2.57)-(2.58) and (2.66)-(2.67).
@@ -149,7 +155,8 @@ class FluidProperties:
 
     submerged_length_m: float = 0.0
     density: float = 1000.0
-    added_mass_coefficient: float = math.pi * 0.08 ** 2 / (4.0 * 8.0e-5)
+    added_mass_coefficient: float = (
+        math.pi * SECTION_WIDTH_M ** 2 / (4.0 * BeamProperties.area))
     viscosity: float = 1.0e-3
     gap_m: float = 0.01
 

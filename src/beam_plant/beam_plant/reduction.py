@@ -34,6 +34,7 @@ values below about 1e-8 sigma_1 are at round-off level either way.
 
 from __future__ import annotations
 
+from beam_msgs_py.checks import integer_in_range
 import numpy as np
 from numpy.typing import NDArray
 import scipy.linalg
@@ -72,9 +73,7 @@ def balanced_truncation(
         If ``order`` is not in 1..n or the model is not asymptotically stable.
     """
     n = model.order
-    if isinstance(order, bool) or int(order) != order or not 1 <= order <= n:
-        raise ValueError(f'order must be an integer in 1..{n}, got {order!r}')
-    r = int(order)
+    r = integer_in_range('order', order, 1, n)
     modal = modal_decomposition(model)
     if not np.all(modal.eigenvalues.real < 0.0):
         raise ValueError(

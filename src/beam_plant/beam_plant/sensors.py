@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
+from beam_msgs_py.checks import nonnegative_number, positive_number
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -99,9 +100,7 @@ class SensorChain:
 
     def __post_init__(self) -> None:
         for name in ('tip_noise_std_m', 'strain_noise_std', 'strain_quantum', 'tip_quantum_m'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f'SensorChain.{name} must be finite and >= 0, got {value}')
+            nonnegative_number(f'SensorChain.{name}', getattr(self, name))
         self.reset()
 
     @property
@@ -169,8 +168,7 @@ class ActuatorChain:
     voltage_max_v: float = 250.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.amplifier_gain) and self.amplifier_gain > 0.0):
-            raise ValueError(f'amplifier_gain must be finite and > 0, got {self.amplifier_gain}')
+        positive_number('amplifier_gain', self.amplifier_gain)
         if not (math.isfinite(self.voltage_min_v) and math.isfinite(self.voltage_max_v)
                 and self.voltage_min_v < self.voltage_max_v):
             raise ValueError(

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from beam_msgs_py.checks import one_of, positive_number
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import scipy.linalg
@@ -197,10 +198,8 @@ class ExactSimulator:
     """
 
     def __init__(self, model: LinearBeamModel, dt: float, method: str = 'auto') -> None:
-        if not (np.isfinite(dt) and dt > 0.0):
-            raise ValueError(f'dt must be a finite sample period > 0 s, got {dt}')
-        if method not in METHODS:
-            raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
+        positive_number('dt', dt)
+        one_of('method', method, METHODS)
         self.model = model
         self.dt = float(dt)
         self._d = model.d[:, 0].copy()
