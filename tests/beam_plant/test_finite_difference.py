@@ -2,6 +2,7 @@
 
 import math
 
+from beam_bringup.plant_study import fd_convergence, omega1_versus_depth
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
@@ -78,17 +79,12 @@ def test_unknown_release_shape_is_rejected():
 
 
 def test_frequencies_converge_at_second_order_to_a19():
-    setup = BeamSetup()
-    exact = _analytic_frequencies(setup)[0]
-    errors = {}
-    print('\n    K    omega_1 [rad/s]    rel. error    observed order')
-    for n_nodes in (50, 100, 200):
-        omega = fd_natural_frequencies(n_nodes, setup, count=1)[0]
-        errors[n_nodes] = abs(omega / exact - 1.0)
-        order = (math.log2(errors[n_nodes // 2] / errors[n_nodes])
-                 if n_nodes // 2 in errors else float('nan'))
-        print(f'  {n_nodes:4d}   {omega:.9f}   {errors[n_nodes]:.4e}    {order:.4f}')
-    print(f'  (A.19) {exact:.9f}')
+    convergence = fd_convergence((50, 100, 200))
+    assert_allclose(convergence.exact, _analytic_frequencies(BeamSetup())[0], rtol=1e-9)
+    errors = dict(zip(convergence.nodes, convergence.relative_error))
+    assert_allclose(convergence.observed_order,
+                    [math.log2(errors[50] / errors[100]), math.log2(errors[100] / errors[200])],
+                    rtol=1e-12)
     assert errors[100] < 1e-4
     assert_allclose(math.log2(errors[50] / errors[100]), 2.0, atol=0.2)
     assert_allclose(math.log2(errors[100] / errors[200]), 2.0, atol=0.2)
@@ -97,7 +93,6 @@ def test_frequencies_converge_at_second_order_to_a19():
 def test_higher_modes_converge_too():
     setup = BeamSetup()
     omega = fd_natural_frequencies(200, setup, count=3)
-    print('\nK = 200, modes 1..3 rel. error:', omega / _analytic_frequencies(setup) - 1.0)
     error = np.abs(omega / _analytic_frequencies(setup) - 1.0)
     assert np.all(error < 3e-4)
     assert np.all(np.diff(error) > 0.0)  # the error constant grows with the wavenumber
@@ -115,7 +110,6 @@ def test_frequencies_stay_accurate_at_500_nodes():
     setup = BeamSetup()
     omega = fd_natural_frequencies(500, setup, count=2)
     error = omega / _analytic_frequencies(setup)[:2] - 1.0
-    print('\nK = 500 rel. error of omega_1, omega_2:', error)
     # Second order from K = 100: 8.46e-5 * (100 / 500)^2 = 3.38e-6.
     assert_allclose(error[0], -8.4606e-5 / 25.0, rtol=2e-3)
 
@@ -128,14 +122,7 @@ def test_fully_submerged_beam_has_uniform_added_mass():
 
 
 def test_first_frequency_falls_strictly_with_depth():
-    depths = np.linspace(0.0, 0.36, 37)
-    omega = np.array([
-        fd_natural_frequencies(50, BeamSetup(fluid=FluidProperties(submerged_length_m=d)),
-                               count=1)[0] for d in depths])
-    print('\ndepth [m]  omega_1 [rad/s] (K = 50)')
-    for depth, value in zip(depths[::4], omega[::4]):
-        print(f'  {depth:.2f}     {value:.6f}')
-    print(f'  smallest decrease between neighbours: {-np.diff(omega).max():.3e} rad/s')
+    depths, omega = omega1_versus_depth(np.linspace(0.0, 0.36, 37), nodes=50)
     assert np.all(np.diff(omega) < 0.0)
 
 
@@ -202,8 +189,6 @@ def test_static_piezo_deflection_converges_at_second_order(patch):
         mech = fd_second_order(n_nodes, setup)
         tip = np.linalg.solve(mech.stiffness, mech.input_vector)[-1]
         errors.append(abs(tip / exact - 1.0))
-    print(f'\npatch {patch}: static tip {exact:.6e} m/V, rel. errors K = 60, 120, 240:',
-          ', '.join(f'{e:.2e}' for e in errors))
     assert errors[-1] < 5e-5
     assert errors[-1] <= errors[0] / 3.0 or errors[0] < 1e-5
 
@@ -219,7 +204,6 @@ def test_static_gain_varies_smoothly_with_patch_position():
     exact = np.array([_static_tip_per_volt(
         BeamSetup(piezo=PiezoPatch(start_m=s, end_m=s + 0.061))) for s in starts])
     steps = np.diff(gains)
-    print('\nstatic gain steps over 0.1 mm patch shifts:', steps.min(), steps.max())
     assert_allclose(gains, exact, rtol=2e-3)
     assert np.all(steps < 0.0)  # the patch moves towards the tip: less lever
     assert np.abs(steps).max() < 1.5 * np.abs(steps).min()

@@ -16,7 +16,6 @@ def _setup(submerged_m: float, **fluid: float) -> BeamSetup:
 
 def test_added_mass_default_value():
     m_a = added_mass_per_length(_setup(0.1))
-    print(f'm_a = {m_a:.6f} kg/m')
     # C_a rho_d A with the default C_a = pi b^2 / (4 A): the plate value rho_d pi b^2 / 4.
     assert_allclose(m_a, 1000.0 * math.pi * 0.08 ** 2 / 4.0, rtol=1e-12)
     assert_allclose(m_a, 5.026548, rtol=1e-6)
@@ -26,7 +25,6 @@ def test_added_mass_default_value():
 
 def test_squeeze_film_default_value_and_scaling():
     b_s = squeeze_film_damping_per_length(_setup(0.1))
-    print(f'b_s = {b_s:.6f} N s/m^2')
     width = 8.0e-5 / math.sqrt(12.0 * 6.67e-12 / 8.0e-5)  # b = A / h, about 79.98 mm
     assert_allclose(b_s, 96.0 * 1.0e-3 * width ** 3 / (math.pi ** 4 * 0.01 ** 3), rtol=1e-12)
     assert_allclose(b_s, 0.5042152, rtol=1e-6)
@@ -50,7 +48,6 @@ def test_wet_fraction_hand_cases():
     hi = np.array([0.1, 0.35, 0.30, 0.27, 0.37, 0.36, 0.26, 0.25, 0.36])
     expected = np.array([0.0, 1.0, 0.4, 0.5, 0.5, 0.1 / 0.36, 1.0, 0.0, 1.0])
     got = wet_fraction(lo, hi, setup)
-    print('wet fractions', got)
     assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
     # Fully covered and fully dry intervals are exact, not just close.
     assert got[1] == 1.0 and got[0] == 0.0

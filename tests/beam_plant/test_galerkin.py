@@ -35,7 +35,6 @@ def _off_diagonal(matrix: np.ndarray) -> np.ndarray:
 
 def test_roots_match_table_a1():
     roots = cantilever_roots(6)
-    print('beta_i L', roots, 'minus Table A.1', roots - TABLE_A1)
     assert np.all(np.abs(roots - TABLE_A1) <= TABLE_A1_HALF_ULP)
     # (A.18) divided by cosh, O(1) near every root: zero to a few ulps of the root.
     assert np.all(np.abs(np.cos(roots) + 1.0 / np.cosh(roots)) < 8.0 * np.spacing(roots))
@@ -91,11 +90,6 @@ def test_dry_frequencies_match_a19():
     model = galerkin_model(6)
     modal = model.modal_parameters()
     analytic = TABLE_A1 ** 2 * math.sqrt(BEAM.flexural_rigidity / (BEAM.mass_per_length * L ** 4))
-    error = modal.natural_frequency / analytic - 1.0
-    print('omega_i', modal.natural_frequency)
-    print('(A.19) ', analytic)
-    print('relative error', error)
-    print('zeta_i', modal.damping_ratio)
     # |lambda| = sqrt(k/m) only for underdamped modes: all six are (zeta_6 = 0.84).
     assert modal.natural_frequency.size == 6
     assert np.all(modal.damping_ratio[3:] < 1.0)
@@ -119,10 +113,6 @@ def test_dry_matrices_against_2_109():
     mass = np.diag(second_order.mass)
     stiffness = np.diag(second_order.stiffness)
     damping = np.diag(second_order.damping)
-    print('m_ii', mass, '(2.109): 0.2224')
-    print('k_ii', stiffness, '(2.109): 340.9348, 13390, 104978')
-    print('c_ii', damping, '(2.109) prints 0.36 (inconsistent with Kelvin-Voigt)')
-    print('z_i', second_order.input_vector, '(2.109) prints -2.1435, -4.8029')
     assert_allclose(mass, 0.2224, rtol=1e-3)
     assert_allclose(mass, BEAM.mass_per_length * L, rtol=1e-12)
     assert_allclose(stiffness, [340.9348, 13390.0, 104978.0], rtol=1e-3)
@@ -135,8 +125,6 @@ def test_partial_submersion_couples_modes_and_is_integrated_exactly():
     setup = _submerged(0.18)
     second_order = galerkin_model(3, setup).second_order
     mass, damping = second_order.mass, second_order.damping
-    print('M (half submerged)\n', mass)
-    print('C (half submerged)\n', damping)
     assert abs(mass[0, 1]) > 0.05 * mass[0, 0]
     assert abs(damping[0, 1]) > 0.01 * damping[0, 0]
     assert_allclose(mass, mass.T, rtol=1e-12)
@@ -165,8 +153,6 @@ def test_first_mode_frequency_decreases_with_depth():
     depths = np.linspace(0.0, 0.36, 10)
     omega1 = np.array([galerkin_model(4, _submerged(float(d))).modal_parameters()
                        .natural_frequency[0] for d in depths])
-    print('depth [m]', depths)
-    print('omega_1 [rad/s]', omega1)
     assert np.all(np.diff(omega1) < 0.0)
     assert omega1[0] > 2.0 * omega1[-1]
 
@@ -188,7 +174,6 @@ def test_static_release_approximates_the_tip_load_shape():
         eta = galerkin_model(n_modes).unit_release_state[:n_modes]
         shape = sum(eta[i] * mode_shape(i + 1, xs, L) for i in range(n_modes))
         errors.append(np.max(np.abs(shape - static_tip_load_shape(xs, L))))
-    print('max shape error of the static release, n = 1..6:', np.array(errors))
     assert np.all(np.diff(errors) < 0.0)
     assert errors[-1] < 2e-4
     # Still the tip-held fit when the beam is partly wet (mass weighting changes).
@@ -200,10 +185,8 @@ def test_collocation_reproduces_2_115_and_2_119():
     one = galerkin_model(1, release_shape='collocation').release_state(0.01)
     assert_allclose(one, [-0.005, 0.0], rtol=1e-14)  # (2.111)
     two = galerkin_model(2, release_shape='collocation').release_state(0.01)
-    print('collocation, 2 modes, 0.01 m:', two[:2], '(2.115): [-0.0058, -0.0008]')
     assert_allclose(np.round(two[:2], 4), [-0.0058, -0.0008], atol=1e-12)
     three = galerkin_model(3, release_shape='collocation').release_state(0.01)
-    print('collocation, 3 modes, 0.01 m:', three[:3], '(2.119): [-0.0057, -0.0009, -0.0002]')
     assert_allclose(np.round(three[:2], 4), [-0.0057, -0.0009], atol=1e-12)
     # Exact targets give eta_3 = -0.000251; the printed -0.0002 needs the targets rounded
     # to 0.0067 and 0.0033 as (2.117) prints them.
@@ -212,7 +195,6 @@ def test_collocation_reproduces_2_115_and_2_119():
     matrix = np.array([[float(mode_shape(i, x, L)) for i in (1, 2, 3)] for x in points])
     assert_allclose(matrix @ three[:3], 0.01 * points / L, rtol=1e-12)
     rounded = np.linalg.solve(matrix, [0.0033, 0.0067, 0.01])
-    print('with the rounded (2.117) targets:', rounded)
     assert_allclose(np.round(rounded, 4), [-0.0057, -0.0009, -0.0002], atol=1e-12)
     assert_allclose(collocation_release(3, L), three[:3] / 0.01, rtol=1e-12)
 
@@ -226,8 +208,6 @@ def test_collocation_coefficients_of_2_114_and_2_118():
     for (mode, fraction), value in printed.items():
         exact = float(mode_shape(mode, fraction * L, L))
         grid = float(mode_shape(mode, 0.998 * fraction * L, L))
-        print(f'W{mode}({fraction:.4f} L): exact {exact:.4f}, at 0.998 x {grid:.4f}, '
-              f'printed {value:.4f}')
         # Exact (A.21) agrees to the third decimal; evaluated at 0.998 x (a 500-node grid
         # of length 499/500 L) it reproduces all eight printed values to four decimals.
         assert abs(exact - value) < 0.01
@@ -244,7 +224,6 @@ def test_input_sign_from_the_static_patch_moment():
         L * (patch.end_m - patch.start_m) - (patch.end_m ** 2 - patch.start_m ** 2) / 2.0)
     model = galerkin_model(6)
     dc_gain = float((-model.c[0] @ np.linalg.solve(model.a, model.b))[0])
-    print(f'static tip gain: Galerkin-6 {dc_gain:.6e} m/V, exact {exact:.6e} m/V')
     assert exact > 0.0
     assert_allclose(dc_gain, exact, rtol=5e-3)
 

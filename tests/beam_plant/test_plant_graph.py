@@ -8,7 +8,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
 from beam_bringup.analysis import load_run, summarise_run
 from beam_msgs_py import contracts
@@ -62,12 +61,9 @@ def test_plant_and_controller_processes_exit_cleanly_on_sigint(ros_context: obje
             assert proc.poll() is None, proc.stdout.read().decode()  # type: ignore[union-attr]
         # The -r remap renamed the plant node.
         assert 'beam_plant_under_test' in watcher.get_node_names()
-        started = time.monotonic()
         for proc in (plant, controller):
             proc.send_signal(signal.SIGINT)
         codes = [proc.wait(timeout=20.0) for proc in (plant, controller)]
-        print(f'\nexit codes {codes} after {time.monotonic() - started:.2f} s; '
-              f'{len(watcher.samples)} samples, {len(watcher.commands)} commands seen')
         assert codes == [0, 0], [p.stdout.read().decode() for p in (plant, controller)]
     finally:
         for proc in (plant, controller):
@@ -95,7 +91,6 @@ def test_runner_records_and_summarises_the_demo(tmp_path: Path) -> None:
         [sys.executable, '-m', 'beam_bringup.run', 'plant_demo', '--set', 'plant.duration_s=2.0',
          '--output', str(out), '--quiet'],
         capture_output=True, text=True, timeout=240, cwd=REPO, stdin=subprocess.DEVNULL)
-    print(result.stdout[-3000:])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['exit_codes'] == {'plant': 0, 'controller': 0}
@@ -117,7 +112,6 @@ def test_ch3_estimation_scenario_estimates_online(tmp_path: Path) -> None:
         [sys.executable, '-m', 'beam_bringup.run', 'ch3_estimation', '--set',
          'plant.duration_s=1.5', '--output', str(out), '--quiet'],
         capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
-    print(result.stdout[-2500:])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())
     assert set(summary['exit_codes'].values()) == {0}
@@ -139,7 +133,6 @@ def test_table41_scenario_through_the_graph(tmp_path: Path) -> None:
         [sys.executable, '-m', 'beam_bringup.run', 'table41_estimation', '--output', str(out),
          '--quiet'], capture_output=True, text=True, timeout=1200, cwd=REPO,
         stdin=subprocess.DEVNULL)
-    print(result.stdout[-4000:])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())
     for mode in (1, 2):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 from beam_msgs_py import contracts
 from beam_msgs_py.static_executor import StaticExecutor
 from conftest import spin_until
@@ -15,6 +17,8 @@ from rclpy.parameter import Parameter
 
 from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
 from beam_plant.plant_node import PlantNode
+
+LOG = logging.getLogger(__name__)
 
 
 def feedback_law(index: int, tip_m: float) -> float:
@@ -110,9 +114,6 @@ def test_lockstep_node_equals_direct_model(ros_context: object, overrides: dict)
     assert controller.clock == stamps.tolist()          # /clock: each sample time, in order
     measured = np.array([v for _, v in controller.measured])
     true = np.array([v for _, v in controller.true])
-    print(f'\n{plant.model.name}: max |node - direct| measured '
-          f'{np.max(np.abs(measured - ref_measured)):.3e}, true '
-          f'{np.max(np.abs(true - ref_true)):.3e}, peak |tip| {np.max(np.abs(true[:, 0])):.4f}')
     assert_allclose(measured, ref_measured, rtol=0, atol=1e-12)
     assert_allclose(true, ref_true, rtol=0, atol=1e-12)
     state_values = np.array([v for _, _, v in controller.states])
@@ -144,7 +145,6 @@ def test_lockstep_timeout_holds_last_command(ros_context: object) -> None:
     finally:
         executor.shutdown()
         plant.destroy_node()
-    print(f'\ncounters without a controller: {plant.summary()}')
     # Samples 0..20 are published; none is answered, so each one times out (the last too:
     # the plant waits for the answer to its final sample before it stops).
     assert plant.counters['samples'] == 21
@@ -163,7 +163,6 @@ def test_bad_parameters_are_refused_by_name(ros_context: object, name: str, valu
                                             fragment: str) -> None:
     with pytest.raises((PlantConfigError, InvalidParameterValueException)) as info:
         PlantNode(context=ros_context, parameter_overrides=[Parameter(name, value=value)])
-    print(f'\n{name}={value!r}: {info.value}')
     assert fragment in str(info.value)
 
 
@@ -222,7 +221,7 @@ def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object,
     applied = np.append(measured[1:, 2], 0.0)
     sim = PlantSimulation(plant.config)
     reference, _ = sim.batch(applied)
-    print(f'\nrealtime: {plant.summary()}')
+    LOG.info('realtime %s: %s', scheduler, plant.summary())
     assert_allclose(measured, reference, rtol=0, atol=1e-12)
     assert plant.counters['samples'] == samples
     # The command answering sample k was applied unless that sample was a deadline miss.
@@ -251,8 +250,7 @@ def test_latency_record_times_every_answered_sample(ros_context: object, tmp_pat
         plant.destroy_node()
         controller.destroy_node()
     table = np.load(path)
-    print(f'\nrealtime with latency record: {plant.summary()}; p50 '
-          f'{np.nanmedian(table[:, 0]):.0f} us')
+    LOG.info('realtime with latency record: %s', plant.summary())
     assert table.shape == (samples, 2)
     latency, lateness = table.T
     answered = np.isfinite(latency)

@@ -58,8 +58,6 @@ def test_thesis_io_two_mode_matrices_and_modal_parameters():
     _check_modal(model, omega ** 2, 2.0 * zeta * omega, [9.64, 16.1493], [-2.0, 2.0],
                  [-0.0058, -0.0008, 0.0, 0.0])
     modal = model.modal_parameters()
-    print('thesis_io_two_mode modal:', modal.natural_frequency, modal.damping_ratio,
-          modal.input_gain)
     assert_allclose(modal.natural_frequency, omega, rtol=1e-12)
     assert_allclose(modal.damping_ratio, zeta, rtol=1e-12)
     assert_allclose(modal.input_gain, [9.64, 16.1493], rtol=1e-12)
@@ -71,7 +69,6 @@ def test_strain_rows_come_from_the_mode_shapes():
     expected = np.array([0.5 * beam.thickness
                          * float(mode_shape(i, setup.gauge.position_m, beam.length, 2))
                          for i in (1, 2, 3)])
-    print('strain row (h/2) d2W_i/dx2 at the gauge:', expected)
     assert_allclose(make_preset('thesis_three_mode').c[1, :3], expected, rtol=1e-14)
     assert_allclose(make_preset('thesis_io_two_mode').c[1, :2], expected[:2], rtol=1e-14)
     assert_allclose(make_preset('ch3_one_mode').c[1, :1], expected[:1], rtol=1e-14)
@@ -101,8 +98,6 @@ def test_io_coefficients_of_4_25():
     modal = model.modal_parameters()
     by_modes = io_coefficients_from_modes(modal.natural_frequency, modal.damping_ratio,
                                           modal.input_gain)
-    print('(4.25) by ss2tf:', by_ss2tf)
-    print('(4.25) by (4.5): ', by_modes)
     for name, (value, digits) in PUBLISHED_4_25.items():
         computed = getattr(by_ss2tf, name)
         assert _round_significant(computed, digits) == pytest.approx(value, rel=1e-12), name

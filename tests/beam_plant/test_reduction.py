@@ -1,7 +1,11 @@
 """Balanced truncation (2.90): the K = 500 FD model to 4 states, and exact small cases."""
 
-import time
-
+from beam_bringup.plant_study import (
+    fd_truncation,
+    frequency_response,
+    modal_frequency_response,
+    truncation_grid,
+)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -11,23 +15,9 @@ from beam_plant.finite_difference import fd_natural_frequencies, finite_differen
 from beam_plant.galerkin import galerkin_model
 from beam_plant.model import LinearBeamModel
 from beam_plant.reduction import balanced_truncation
-from beam_plant.simulation import ExactSimulator, modal_decomposition
+from beam_plant.simulation import ExactSimulator
 
 DT = 1.0 / 800.0
-
-
-def _frequency_response(model: LinearBeamModel, omega: np.ndarray) -> np.ndarray:
-    """G(j omega), shape (N, 2), by direct solves (for small models)."""
-    eye = np.eye(model.order)
-    return np.array([model.c @ np.linalg.solve(1j * w * eye - model.a, model.b[:, 0])
-                     + model.d[:, 0] for w in omega])
-
-
-def _modal_frequency_response(model: LinearBeamModel, omega: np.ndarray) -> np.ndarray:
-    """G(j omega) of a large model from its modal decomposition, shape (N, 2)."""
-    modal = modal_decomposition(model)
-    residues = modal.output * modal.input[None, :]
-    return (1.0 / (1j * omega[:, None] - modal.eigenvalues[None, :])) @ residues.T
 
 
 def _banded_frequency_response(model: LinearBeamModel, omega: np.ndarray) -> np.ndarray:
@@ -56,21 +46,14 @@ def _banded_frequency_response(model: LinearBeamModel, omega: np.ndarray) -> np.
 
 @pytest.fixture(scope='module')
 def fd500_reduced():
-    full = finite_difference_model(500)
-    start = time.perf_counter()
-    reduced, hankel = balanced_truncation(full, 4)
-    build_s = time.perf_counter() - start
-    print(f'\nbalanced truncation of FD K = 500 (1000 states) to 4: {build_s:.2f} s')
-    return full, reduced, hankel
+    check = fd_truncation(500, 4)
+    return check.full, check.reduced, check.hankel
 
 
 def test_reduced_model_keeps_the_first_two_modes(fd500_reduced):
     full, reduced, hankel = fd500_reduced
     full_omega = fd_natural_frequencies(500, count=2)
     reduced_omega = np.sort(np.abs(np.linalg.eigvals(reduced.a)))[::2]
-    print('\nHankel singular values 1..8:', np.array2string(hankel[:8], precision=4))
-    print('omega full   :', full_omega)
-    print('omega reduced:', reduced_omega, 'rel. diff', reduced_omega / full_omega - 1.0)
     assert_allclose(reduced_omega, full_omega, rtol=0.01)
     assert reduced.name == 'reduced-4-of-fd-500'
     assert reduced.state_names == ('xr1', 'xr2', 'xr3', 'xr4')
@@ -82,21 +65,13 @@ def test_reduced_model_keeps_the_first_two_modes(fd500_reduced):
 
 def test_frequency_response_error_is_within_the_hankel_bound(fd500_reduced):
     full, reduced, hankel = fd500_reduced
-    omega = np.unique(np.concatenate([
-        np.logspace(0.0, 5.0, 3000),
-        np.linspace(37.0, 41.0, 801),      # around omega_1 = 39.16 rad/s
-        np.linspace(235.0, 255.0, 801),    # around omega_2 = 245.4 rad/s
-    ]))
-    reduced_response = _frequency_response(reduced, omega)
+    omega = truncation_grid()    # 1..1e5 rad/s, dense around omega_1 and omega_2
+    reduced_response = frequency_response(reduced, omega)
     bound = 2.0 * hankel[4:].sum()
-    for label, full_response in (('modal', _modal_frequency_response(full, omega)),
+    for label, full_response in (('modal', modal_frequency_response(full, omega)),
                                  ('banded solve', _banded_frequency_response(full, omega))):
         # G is 2 x 1: its largest singular value is the 2-norm of the column.
         error = np.linalg.norm(full_response - reduced_response, axis=1)
-        worst = int(np.argmax(error))
-        print(f'\n{label}: max sigma(G - G_r) = {error[worst]:.4e} at {omega[worst]:.1f} rad/s; '
-              f'2 * sum of discarded Hankel values = {bound:.4e}; '
-              f'max |G| = {np.linalg.norm(full_response, axis=1).max():.4e}')
         assert error.max() < bound
 
 
@@ -109,8 +84,6 @@ def test_reduced_release_follows_the_full_model(fd500_reduced):
         responses.append(sim.batch(np.zeros(1600)))
     rms_error = np.sqrt(np.mean((responses[0] - responses[1]) ** 2, axis=0))
     rms = np.sqrt(np.mean(responses[0] ** 2, axis=0))
-    print(f'\n2 s release, reduced vs full: RMS error {rms_error} against RMS {rms}; '
-          f'reduced release tip {reduced.c[0] @ reduced.unit_release_state:.5f}')
     assert rms_error[0] < 1e-3 * rms[0]
     assert rms_error[1] < 0.1 * rms[1]  # the strain carries more of the discarded modes
 
@@ -119,7 +92,7 @@ def test_full_order_truncation_is_exact():
     model = galerkin_model(3)
     reduced, hankel = balanced_truncation(model, model.order)
     omega = np.logspace(0, 4, 300)
-    assert_allclose(_frequency_response(reduced, omega), _frequency_response(model, omega),
+    assert_allclose(frequency_response(reduced, omega), frequency_response(model, omega),
                     rtol=1e-9, atol=0)
     x0 = model.release_state(0.01)
     outputs = []

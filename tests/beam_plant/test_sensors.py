@@ -16,7 +16,6 @@ def test_2_27_value_and_round_trip():
     lever = beam.length - SETUP.gauge.position_m
     strain = 1.0e-4
     tip = tip_from_strain(strain, SETUP)
-    print(f'(2.27): eps = 1e-4 -> w(L) = {tip:.6e} m')
     assert isinstance(tip, float)
     assert_allclose(tip, 2.0 * 0.36 ** 3 * strain / (3.0 * lever * beam.thickness), rtol=1e-14)
     tips = np.linspace(-0.02, 0.02, 9)
@@ -46,7 +45,6 @@ def test_zero_settings_are_bit_exact():
 def test_quantisation_step():
     chain = SensorChain(strain_quantum=1.0e-6, tip_quantum_m=1.0e-4)
     measured = chain.step([0.00123, 2.6e-6])
-    print('quantised', measured)
     assert_allclose(measured, [0.0012, 3.0e-6], rtol=1e-12)
     ramp = np.column_stack([np.linspace(0.0, 1.0e-3, 101), np.linspace(-5e-6, 5e-6, 101)])
     out = chain.batch(ramp)
@@ -65,7 +63,6 @@ def test_seeded_noise_is_reproducible_and_has_the_set_level():
     other = SensorChain(**{**settings, 'seed': 43}).batch(truth)
     assert not np.array_equal(first, other)
     std = first.std(axis=0)
-    print('noise std', std)
     assert_allclose(std, [1.0e-5, 2.0e-7], rtol=0.05)
     chain = SensorChain(**settings)
     chain.batch(truth[:10])
@@ -106,7 +103,6 @@ def test_actuator_clips_at_the_ch5_limits():
     actuator = ActuatorChain()
     commands = np.array([-500.0, -100.0, -99.9, 0.0, 120.0, 250.0, 250.1, 1.0e6])
     applied = actuator.apply(commands)
-    print('applied', applied)
     assert_allclose(applied, [-100.0, -100.0, -99.9, 0.0, 120.0, 250.0, 250.0, 250.0],
                     rtol=1e-15)
     assert actuator.apply(300.0) == 250.0

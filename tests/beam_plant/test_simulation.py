@@ -1,6 +1,5 @@
 """Exact zero-order-hold simulator: both paths against expm and cont2discrete, K = 500."""
 
-import time
 
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
@@ -17,7 +16,6 @@ from beam_plant.simulation import (
     ExactSimulator,
     modal_decomposition,
     phi1,
-    scaled_realization,
 )
 
 DT = 1.0 / 800.0
@@ -94,9 +92,6 @@ def test_modal_path_matches_dense_expm(name):
         responses.append(sim.batch(inputs))
     scale = np.abs(responses[1]).max(axis=0)
     response_error = (np.abs(responses[0] - responses[1]).max(axis=0) / scale).max()
-    print(f'\n{name}: n = {model.order}, {scaled_realization(model).kind}, '
-          f'cond(V) = {modal.condition:.3g}; one-step map error {map_error:.2e}, '
-          f'0.5 s response error {response_error:.2e}')
     assert map_error < 1e-9
     # Over 400 steps the eigenvalue round-off of either path (1e-10 of omega_1 at K = 50)
     # turns into a phase error of order 1e-10 * omega_1 * t.
@@ -111,7 +106,6 @@ def test_both_paths_match_cont2discrete(name):
     for method, tolerance in (('dense', 1e-13), ('modal', 1e-11)):
         phi, gamma = _one_step_maps(ExactSimulator(model, DT, method=method))
         error = max(_blockwise_error(phi, phi_ref), _blockwise_error(gamma, gamma_ref[:, 0]))
-        print(f'\n{name} {method}: error vs cont2discrete {error:.2e}')
         assert error < tolerance
 
 
@@ -211,13 +205,8 @@ def _analytic_release_tip(n_nodes: int, setup: BeamSetup, times: np.ndarray,
 
 @pytest.fixture(scope='module')
 def fd500():
-    start = time.perf_counter()
     model = finite_difference_model(500)
-    sim = ExactSimulator(model, DT)
-    build_s = time.perf_counter() - start
-    print(f'\nFD K = 500: model + simulator built in {build_s:.2f} s, path {sim.method}, '
-          f'cond(V) = {sim.condition:.3g}')
-    return model, sim
+    return model, ExactSimulator(model, DT)
 
 
 def test_fd500_release_is_bounded_and_matches_the_modal_solution(fd500):
@@ -225,17 +214,12 @@ def test_fd500_release_is_bounded_and_matches_the_modal_solution(fd500):
     release_m = 0.01
     steps = 8000  # 10 s
     sim.reset(model.release_state(release_m))
-    start = time.perf_counter()
     outputs = sim.batch(np.zeros(steps))
-    per_step_us = (time.perf_counter() - start) / steps * 1e6
     end_state = sim.state
     times = DT * np.arange(steps)
     reference = _analytic_release_tip(500, BeamSetup(), times, release_m)
     error = np.abs(outputs[:, 0] - reference).max()
     envelope = np.abs(outputs[:, 0]).reshape(10, 800).max(axis=1)
-    print(f'per step {per_step_us:.1f} us (target <= 200 us, not asserted)')
-    print('tip envelope per second [m]:', np.array2string(envelope, precision=3))
-    print(f'max |tip - exact modal solution| = {error:.3e} m')
     assert np.all(np.isfinite(outputs)) and np.all(np.isfinite(end_state))
     assert np.abs(outputs[:, 0]).max() <= release_m * (1.0 + 1e-9)
     assert np.all(np.diff(envelope) < 0.0)
@@ -253,8 +237,6 @@ def test_fd500_agrees_with_a_finer_step(fd500):
     fine_sim = ExactSimulator(model, DT / 8)
     fine_sim.reset(model.release_state(0.01))
     fine = fine_sim.batch(np.repeat(square, 8))[::8]
-    error = np.abs(coarse - fine).max(axis=0) / np.abs(fine).max(axis=0)
-    print(f'\ndt vs dt/8 (input held over each coarse step): rel. error {error}')
     assert_allclose(coarse, fine, rtol=0, atol=1e-10 * np.abs(fine).max())
 
 
@@ -268,7 +250,6 @@ def test_fd500_modal_frequency_is_accurate(fd500):
     sigma = scipy.linalg.svd(energy_factor(500) / np.sqrt(np.diag(mech.mass))[None, :],
                              compute_uv=False)
     exact = np.sqrt(BeamSetup().beam.flexural_rigidity) / dx ** 2 * sigma.min()
-    print(f'\n|lambda_1|: modal {abs(first):.9f}, SVD of the energy factor {exact:.9f} rad/s')
     assert abs(abs(first) / exact - 1.0) < 1e-6
     # LinearBeamModel.modal_parameters uses the same decomposition.
     omega_1 = model.modal_parameters().natural_frequency[0]
