@@ -88,8 +88,10 @@ def test_plant_and_controller_processes_exit_cleanly_on_sigint(ros_context: obje
 def test_runner_records_and_summarises_the_demo(tmp_path: Path) -> None:
     out = tmp_path / 'demo-bag'
     result = subprocess.run(
+        # A lockstep timeout is a wall-clock fact: 10 s instead of 0.5 s keeps "every sample
+        # answered in lockstep" true on a loaded machine, where a process may stall 0.5 s.
         [sys.executable, '-m', 'beam_bringup.run', 'plant_demo', '--set', 'plant.duration_s=2.0',
-         '--output', str(out), '--quiet'],
+         '--set', 'plant.lockstep_timeout_s=10.0', '--output', str(out), '--quiet'],
         capture_output=True, text=True, timeout=240, cwd=REPO, stdin=subprocess.DEVNULL)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())

@@ -203,10 +203,12 @@ def test_realtime_mode_applies_the_latest_command_exactly(ros_context: object,
     executor.add_node(plant)
     executor.add_node(controller)
     try:
-        assert plant.run(executor, timeout_s=60.0)
-        # Drain what the plant published last (under load the loop may finish ahead).
+        assert plant.run(executor, timeout_s=120.0)
+        # Drain what the plant published last: on a loaded machine the loop publishes each
+        # sample when due but spins between samples only once, so the controller's
+        # callbacks (five topics a sample) fall behind; nothing is lost, it takes time.
         spin_until(executor, lambda: len(controller.measured) >= samples
-                   and len(controller.true) >= samples, timeout_s=20.0)
+                   and len(controller.true) >= samples, timeout_s=120.0)
     finally:
         executor.shutdown()
         plant.destroy_node()

@@ -103,12 +103,23 @@ def test_full_order_truncation_is_exact():
     assert_allclose(outputs[1], outputs[0], rtol=0, atol=1e-10 * np.abs(outputs[0]).max())
 
 
+def _symmetric_root(gramian: np.ndarray) -> np.ndarray:
+    """L with L L^T = gramian, from its symmetric eigendecomposition (tiny negative
+    eigenvalues of round-off clipped to zero)."""
+    values, vectors = np.linalg.eigh(0.5 * (gramian + gramian.T))
+    return vectors * np.sqrt(np.clip(values, 0.0, None))
+
+
 def test_hankel_values_match_lyapunov_gramians_and_reduced_model_is_balanced():
     model = finite_difference_model(12)
     reduced, hankel = balanced_truncation(model, 6)
     gram_c = scipy.linalg.solve_continuous_lyapunov(model.a, -model.b @ model.b.T)
     gram_o = scipy.linalg.solve_continuous_lyapunov(model.a.T, -model.c.T @ model.c)
-    reference = np.sqrt(np.sort(np.abs(np.linalg.eigvals(gram_c @ gram_o)))[::-1])
+    # Square-root form: sigma_i = singular values of L_o^T L_c with P = L_c L_c^T and
+    # Q = L_o L_o^T. (eigvals of P Q squares the spread of the values and lost the 8th to
+    # 4e-7 relative on this machine, so it was no reference at 1e-7.)
+    reference = scipy.linalg.svd(_symmetric_root(gram_o).T @ _symmetric_root(gram_c),
+                                 compute_uv=False)
     assert_allclose(hankel[:8], reference[:8], rtol=1e-7)
     reduced_c = scipy.linalg.solve_continuous_lyapunov(reduced.a, -reduced.b @ reduced.b.T)
     reduced_o = scipy.linalg.solve_continuous_lyapunov(reduced.a.T, -reduced.c.T @ reduced.c)
