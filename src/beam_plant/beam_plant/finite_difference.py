@@ -1,42 +1,11 @@
 """Semi-discrete finite-difference model of the submerged beam, (2.70)-(2.85).
 
-The beam is cut into K cells of width dx = L / K with nodes x_k = k dx, k = 1..K; the clamp
-node w_0 = 0 is eliminated. The fourth difference (2.73) with the ghost points (2.81),
-w_0 = 0, w_-1 = w_1, w_K+1 = 2 w_K - w_K-1, w_K+2 = 4 w_K - 4 w_K-1 + w_K-2, gives the matrix
-A_f of (2.83); each node then obeys (2.79),
-
-    (rho A + m_a,k) w_k'' = -EI/dx^4 (A_f w)_k - CI/dx^4 (A_f w')_k - b_s,k w_k'
-                            - (M_k+1 - 2 M_k + M_k-1) / dx^2 u,
-
-with M_k = r_a d31 E_p chi_k the piezo moment per volt (2.18). Two misprints of the thesis
-are resolved here:
-
-- (2.79) puts b_s inside r_c, i.e. inside the A_f product, which is dimensionally wrong
-  (b_s w'''' t); the squeeze-film force of (2.78) is b_s w_t, so b_s,k acts on w_k' alone.
-- (2.84) writes B_u = -3 r_u [M_a1 ... M_aK]; the input of (2.79) is the second difference
-  r_u (M_k+1 - 2 M_k + M_k-1), which is what is used. It is assembled as the transpose of
-  the curvature operator, z = -G^T W M / dx^2 (the virtual work of the piezo moment,
-  int M_a dw'' dx, by the trapezoid rule). That is exactly S times the second difference of
-  (2.79) at every node while the patch stays clear of the cells of nodes K-1 and K
-  (x_b <= L - 1.5 dx, always so for the default patch). Closer to the free end the literal
-  second difference (with M_K+1 = 0) is inconsistent with the free-end conditions: its
-  static tip deflection for a patch ending at L grows without bound as K grows, while this
-  form converges at second order.
-
-A_f is not symmetric, but S A_f with S = diag(1, ..., 1, 1/2) is: it equals G^T W G, where
-G w / dx^2 are the nodal curvatures at x_0..x_K-1 (with w_-1 = w_1) and W = diag(1/2, 1,
-..., 1) are trapezoid weights, i.e. the discrete bending energy. Every nodal equation is
-therefore multiplied by s_k (the free-end node owns half a cell) and the model is kept as
-the symmetric second-order system
-
-    M q'' + C q' + K q = z u,   M = diag((rho A + m_a,k) s_k),   K = EI/dx^4 S A_f,
-    C = CI/dx^4 S A_f + diag(b_s,k s_k),   z = -S (M_k+1 - 2 M_k + M_k-1) / dx^2,
-
-which has exactly the dynamics of (2.79) but a symmetric generalised eigenproblem.
-
-Patch and wet region enter through the fraction of each node's cell [x_k - dx/2, x_k + dx/2]
-(clipped to [0, L]) that they cover, so the model varies continuously with the patch
-position and the submersion depth instead of jumping when an edge crosses a node.
+K cells of width dx = L / K, nodes x_k = k dx, the clamp node eliminated; the fourth
+difference (2.73) with the ghost points (2.81) gives A_f of (2.83). The model is kept in
+the symmetric second-order form M q'' + C q' + K q = z u obtained by weighting the free-end
+node with 1/2 (same dynamics as (2.79)). Patch and wet region enter through the covered
+fraction of each node's cell. The two misprints resolved here ((2.79), (2.84)) and the
+derivation of the symmetric form are in docs/plant-design.md.
 """
 
 from __future__ import annotations

@@ -1,60 +1,11 @@
 """Galerkin modal model of the submerged piezo-actuated cantilever, (2.91)-(2.119), App. A.
 
-The deflection is expanded in the clamped-free mode shapes (2.92),
-w(x, t) = sum_i W_i(x) eta_i(t), with W_i of (2.107)/(A.21) for C_i = 1, and the residual
-of the PDE (2.69) is made orthogonal to each W_j (2.94). That gives (2.106),
-M eta'' + C eta' + K eta = z u, with
-
-- m_ij = int (rho A + m_a chi(x)) W_i W_j dx                            (2.97)
-- c_ij = int C I W_i'''' W_j dx + int b_s chi(x) W_i W_j dx                (2.98)
-- k_ij = int E I W_i'''' W_j dx                                          (2.99)
-- z_j = r_a d31 E_p [W_j'(x_a) - W_j'(x_b)]                              (2.100)
-
-where chi is the indicator of the wetted region L - s <= x <= L (s the submerged length,
-see :mod:`beam_plant.fluid`). The integrals are evaluated by Gauss-Legendre quadrature,
-split at x = L - s so that partial submersion is integrated exactly. The mode shapes are
-orthogonal over the whole beam (2.102) but not over part of it, so for a partly submerged
-beam (2.103)-(2.104) no longer hold and M and C are full; a dry or fully submerged beam
-keeps them diagonal. The dry Kelvin-Voigt damping is proportional, C = (C/E) K, so
-zeta_i = (C/E) omega_i / 2 and omega_i equals (A.19) to quadrature accuracy.
-
-Decisions where the thesis is inconsistent
-------------------------------------------
-- (2.91) writes the Kelvin-Voigt term as C I w_t; (2.16), (2.22) and (2.69) have
-  C I w_xxxxt, which is what (2.93)-(2.98) integrate. This module uses C I W_i'''' W_j.
-  (2.98) also carries a stray sum over i in its b_s term; it is dropped.
-- (2.109) gives c_11 = c_22 = c_33 = 0.36, but Kelvin-Voigt damping grows with beta_i^4:
-  here c_ii = (C/E) k_ii = 0.173, 6.80, 53.3 N s/m for the dry beam. The presets in
-  :mod:`beam_plant.presets` keep the published numbers; this model follows the physics.
-- (2.109) gives z_1 = -2.1435 and z_2 = -4.8029, which do not follow from Table 1.2
-  (r_a d31 E_p = -0.0127 N m/V multiplies a slope difference of order 1 to 10 1/m), and the
-  published input gains 9.64, 16.1493 of (2.112) do not equal -z_i / m_ii for the second
-  mode. The patch position is not given either. Here z follows from (2.100) for the patch
-  of :class:`~beam_plant.properties.PiezoPatch`.
-- Sign of the input: (2.96) puts z_i u on the left-hand side, (2.106) on the right. From
-  (2.22), the piezo term of the PDE is +d^2 M_a / dx^2 on the left with
-  M_a = r_a d31 E_p u [H(x - x_a) - H(x - x_b)], so d^2 M_a / dx^2 =
-  r_a d31 E_p u [delta'(x - x_a) - delta'(x - x_b)] and, since
-  int delta'(x - a) W_j dx = -W_j'(a), the Galerkin projection of that term is
-  r_a d31 E_p u [W_j'(x_b) - W_j'(x_a)]. Moved to the right-hand side it is
-  z_j u with z_j = r_a d31 E_p [W_j'(x_a) - W_j'(x_b)], the form of (2.100) and (2.106).
-  Check: the static tip deflection is then -(r_a d31 E_p u / EI) int_{x_a}^{x_b} (L - x) dx,
-  which is what a uniform moment M_a over the patch gives (EI w'' = -M_a): +0.19 mm/V for
-  the default patch (d31 < 0). The thesis is not consistent here: the second expression
-  of (2.100), r_a d31 E_p int W_j [H(x - x_1) - H(x - x_2)]'' dx, equals minus its first;
-  (3.2) and (4.3) state b = z / m, yet the published 9.64 of (2.110) is -z_1 / m_11 with
-  z_1 = -2.1435, the (2.96) sign. So the presets (positive b_bar_1, negative static tip per
-  volt) and this model (z_1 < 0 like (2.109), b_bar_1 = z_1 / m_11 < 0, positive static tip
-  per volt) have opposite input signs.
-- The collocation release (2.113)/(2.117) prints mode-shape values (e.g.
-  W_1(L/2) = -0.6767, W_2(L/2) = -1.4282) that differ from (A.21) in the third decimal
-  (W_1(L/2) = -0.6790, W_2(L/2) = -1.4273). All eight printed values are reproduced to four
-  decimals by evaluating (A.21) at 0.998 x instead of x, as if the shapes had been sampled
-  on a grid ending at 499/500 L (K = 500 nodes, the clamp node dropped). This module
-  evaluates (A.21) exactly. The resulting release states round to (2.115); for three modes
-  the exact targets 2/3 and 1/3 give eta(0) = [-0.00567, -0.00093, -0.00025] per 0.01 m,
-  and the printed (2.119), [-0.0057, -0.0009, -0.0002], follows with the targets rounded
-  to 0.0067 and 0.0033 as (2.117) prints them.
+The deflection is expanded in the clamped-free mode shapes (2.92), W_i of (2.107)/(A.21),
+and the PDE (2.69) is projected on each of them, giving M eta'' + C eta' + K eta = z u
+(2.106) with the integrals (2.97)-(2.100) evaluated by Gauss-Legendre quadrature split at
+the wet boundary L - s. Partial submersion couples the modes (M and C full).
+Where the thesis is inconsistent (Kelvin-Voigt term, c_ii and z_i of (2.109), the input
+sign, the collocation release) the choices are set out in docs/plant-design.md.
 """
 
 from __future__ import annotations
@@ -347,7 +298,7 @@ def galerkin_model(n_modes: int, setup: BeamSetup = DEFAULT_SETUP,
     State x = [eta_1, ..., eta_n, eta_1', ..., eta_n'] (modal coordinates [m] and their
     rates [m/s]); input u = piezo voltage [V]; outputs tip displacement
     w(L) = sum_i W_i(L) eta_i [m] and gauge strain (h/2) sum_i W_i''(x_gauge) eta_i [-].
-    See the module docstring for the matrices and for the sign of z.
+    The matrices are (2.97)-(2.100); the sign of z is discussed in docs/plant-design.md.
 
     Parameters
     ----------

@@ -8,7 +8,7 @@ row is that of the physical mode shapes, (h/2) W_i''(x_gauge) for the default
 :class:`~beam_plant.properties.BeamSetup`. The release states are the published ones for a
 0.01 m tip release, scaled to a 1 m release. The input gains keep the published signs,
 which make the static tip deflection negative for a positive voltage, the opposite of the
-physical model (see the input-sign note in :mod:`beam_plant.galerkin`).
+physical model (see the input-sign note in docs/plant-design.md).
 
 =====================  =========  ==============================================
 name                   equation   content

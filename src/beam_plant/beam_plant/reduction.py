@@ -1,35 +1,10 @@
 """Balanced model-order reduction, (2.90) and Fig. 2.11.
 
-Square-root balanced truncation: with the controllability and observability Gramians
-P = Lc Lc^T and Q = Lo Lo^T (A P + P A^T + B B^T = 0, A^T Q + Q A + C^T C = 0) and the SVD
-Lo^T Lc = Z Sigma Y^T, the reduced model of order r is
-
-    A_r = T_l A T_r,  B_r = T_l B,  C_r = C T_r,  D_r = D,
-    T_r = Lc Y_r Sigma_r^-1/2,  T_l = Sigma_r^-1/2 Z_r^T Lo^T,
-
-where Sigma = diag(sigma_1 >= sigma_2 >= ...) are the Hankel singular values. The reduced
-model is stable and ||G - G_r||_inf <= 2 (sigma_r+1 + ... + sigma_n).
-
-The FD model at K = 500 is far too stiff (eigenvalues from -0.4 + 39i down to -6e10) for
-Lyapunov solvers on its companion matrix: their error is of order eps ||A|| / |Re lambda_1|
-(Hankel values off by 2.5e-4 for sigma_1 and 2 % for sigma_5 at K = 500), and the companion
-form also misplaces omega_1 (see :mod:`beam_plant.simulation`). Instead the balancing is
-done in real modal coordinates rho, built from the eigendecomposition
-:func:`~beam_plant.simulation.modal_decomposition` (computed in the well-scaled undamped
-modal realisation, eigenvector condition number about 1e2 at K = 500): a real eigenvalue
-keeps its coordinate, a conjugate pair xi, conj(xi) becomes sqrt(2) (Re xi, Im xi), so
-A_rho is block diagonal with blocks [[sigma, -omega], [omega, sigma]]. In the diagonal
-coordinates the Gramians are the Cauchy matrices
-
-    P_ij = -b_i conj(b_j) / (lambda_i + conj(lambda_j)),
-    Q_ij = -(c^H c)_ij / (conj(lambda_i) + lambda_j),
-
-exact entry by entry, and the unitary 2 x 2 change to rho costs O(n^2). The Gramians are
-symmetrised and factored by ``eigh`` with negative round-off eigenvalues clipped to zero;
-everything after that is real. Because A_rho is the matrix the Gramians belong to, the
-reduced model is balanced to round-off. If the eigenvector basis is badly conditioned,
-``scipy.linalg.solve_continuous_lyapunov`` on the real realisation is used instead. Hankel
-values below about 1e-8 sigma_1 are at round-off level either way.
+Square-root balanced truncation: the SVD Lo^T Lc = Z Sigma Y^T of the Gramian factors gives
+the reduced model A_r = T_l A T_r, B_r = T_l B, C_r = C T_r, stable, with
+||G - G_r||_inf <= 2 (sigma_r+1 + ... + sigma_n). The Gramians are computed exactly in real
+modal coordinates (Cauchy matrices), because Lyapunov solvers on the stiff companion
+matrix lose digits; see docs/plant-design.md.
 """
 
 from __future__ import annotations

@@ -1,31 +1,11 @@
 """Exact zero-order-hold simulation of a :class:`~beam_plant.model.LinearBeamModel`.
 
-Between samples the input is held, u(t) = u_k on [t_k, t_k+1), so the sampled model
-
-    x_k+1 = Phi x_k + Gamma u_k,   Phi = e^(A dt),   Gamma = int_0^dt e^(A s) ds B,
-
-is exact for any dt; there is no stability limit such as that of the explicit scheme (2.89),
-which matters because the FD model is very stiff (eigenvalues down to about -6e10 1/s at
-K = 500).
-
-Two implementations share one interface:
-
-- ``'dense'``: Phi, Gamma from ``scipy.linalg.expm`` of [[A, B], [0, 0]] dt. One dense
-  matrix-vector product per step; used for small models.
-- ``'modal'``: the model is diagonalised, x = X xi with xi' = Lambda xi + B_xi u, and every
-  complex modal coordinate is discretised exactly, xi_k+1 = e^(lambda dt) xi_k +
-  dt phi1(lambda dt) B_xi u_k with phi1(z) = (e^z - 1) / z (evaluated with ``expm1``, by
-  its series for |z| < 1e-5). A step costs O(n) plus the 2 x n output product, about
-  10 us at n = 1000 where a dense 1000 x 1000 product would cost several hundred.
-
-Eigenvalues of the stiff companion matrix A = [[0, I], [-M^-1 K, -M^-1 C]] are inaccurate:
-``numpy.linalg.eig`` of the FD model at K = 500 misplaces omega_1 by about 1e-3 relative.
-Models that carry their :class:`~beam_plant.model.SecondOrderModel` are therefore first put
-in well-scaled undamped modal coordinates (:func:`scaled_realization`): with M = L L^T and
-L^-1 K L^-T = U Omega^2 U^T (symmetric ``eigh``), the state s = [Omega eta, eta'] with
-q = L^-T U eta obeys s' = [[0, Omega], [-Omega, -U^T L^-1 C L^-T U]] s + ..., whose
-lightly damped 2 x 2 blocks are nearly normal. Its eigenvectors have a condition number of
-about 20 at K = 500, and omega_1 comes out within 2e-7 of the exact FD value.
+With the input held over each sample, x_k+1 = Phi x_k + Gamma u_k is exact for any dt (no
+stability limit, which matters for the stiff FD model). Two paths share one interface:
+``'dense'`` (``scipy.linalg.expm``, small models) and ``'modal'`` (every complex modal
+coordinate discretised exactly with phi1(z) = (e^z - 1) / z, O(n) a step), the latter
+diagonalised in well-scaled undamped modal coordinates (:func:`scaled_realization`).
+Details in docs/plant-design.md.
 """
 
 from __future__ import annotations
@@ -115,7 +95,7 @@ class ModalDecomposition:
 
 
 def scaled_realization(model: LinearBeamModel) -> ScaledRealization:
-    """A well-conditioned real realisation of ``model`` (see the module docstring).
+    """A well-conditioned real realisation of ``model`` (docs/plant-design.md).
 
     Undamped modal coordinates s = [Omega eta, eta'] when the model carries a symmetric
     :class:`~beam_plant.model.SecondOrderModel` with M positive definite and K positive
