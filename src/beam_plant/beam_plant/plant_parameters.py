@@ -15,6 +15,7 @@ from beam_msgs_py.params import (
 )
 from beam_msgs_py.static_executor import executor_parameter
 
+from beam_plant.galerkin import MAX_MODES
 from beam_plant.plant import PlantConfig
 from beam_plant.presets import PRESETS
 from beam_plant.properties import BeamProperties
@@ -28,18 +29,21 @@ RUNTIME_SETTINGS = (
     'amplifier_gain', 'voltage_min_v', 'voltage_max_v')
 
 PARAMETERS: ParameterSpecs = {
-    'model': ('galerkin', text_descriptor(
+    'model': (PlantConfig.model, text_descriptor(
         "Plant model: 'galerkin', 'fd', 'reduced' (balanced truncation of fd) or a preset: "
         + ', '.join(PRESETS))),
-    'modes': (2, int_descriptor('Galerkin modes [-]', 1, 6)),
-    'nodes': (10, int_descriptor('Finite-difference nodes K [-] (fd, reduced)', 4, 2000)),
-    'reduced_order': (4, int_descriptor('Balanced-truncation order r [-] (reduced)', 1, 4000)),
-    'sample_rate_hz': (800.0, float_descriptor('Sample rate f_s [Hz]', 1e-3, 1e6)),
-    'submerged_length_m': (0.0, float_descriptor(
+    'modes': (PlantConfig.modes, int_descriptor('Galerkin modes [-]', 1, MAX_MODES)),
+    'nodes': (PlantConfig.nodes, int_descriptor(
+        'Finite-difference nodes K [-] (fd, reduced)', 4, 2000)),
+    'reduced_order': (PlantConfig.reduced_order, int_descriptor(
+        'Balanced-truncation order r [-] (reduced)', 1, 4000)),
+    'sample_rate_hz': (PlantConfig.sample_rate_hz, float_descriptor(
+        'Sample rate f_s [Hz]', 1e-3, 1e6)),
+    'submerged_length_m': (PlantConfig.submerged_length_m, float_descriptor(
         'Submersion depth from the free end [m]', 0.0, LENGTH_M)),
-    'tip_release_m': (0.01, float_descriptor(
+    'tip_release_m': (PlantConfig.tip_release_m, float_descriptor(
         'Initial tip displacement, released from rest [m]', -0.1, 0.1)),
-    'release_shape': ('static', text_descriptor(
+    'release_shape': (PlantConfig.release_shape, text_descriptor(
         "Initial deflected shape: 'static' (tip-load shape) or 'thesis' ((2.113) collocation "
         'for galerkin, linear profile for fd)')),
     'patch_start_m': (PlantConfig.patch_start_m, float_descriptor(
@@ -52,25 +56,30 @@ PARAMETERS: ParameterSpecs = {
         'Added-mass coefficient C_a of m_a = C_a rho_d A (2.58) [-]', 0.0, 1e4)),
     'fluid_gap_m': (PlantConfig.fluid_gap_m, float_descriptor(
         'Beam-to-wall gap w0 of the squeeze film (2.66) [m]', 1e-6, 10.0)),
-    'tip_noise_std_m': (0.0, float_descriptor('Tip displacement noise std [m]', 0.0, 1.0)),
-    'strain_noise_std': (0.0, float_descriptor('Gauge strain noise std [-]', 0.0, 1.0)),
-    'tip_quantum_m': (0.0, float_descriptor(
+    'tip_noise_std_m': (PlantConfig.tip_noise_std_m, float_descriptor(
+        'Tip displacement noise std [m]', 0.0, 1.0)),
+    'strain_noise_std': (PlantConfig.strain_noise_std, float_descriptor(
+        'Gauge strain noise std [-]', 0.0, 1.0)),
+    'tip_quantum_m': (PlantConfig.tip_quantum_m, float_descriptor(
         'Tip displacement quantum, 0 = none [m]', 0.0, 1.0)),
-    'strain_quantum': (0.0, float_descriptor(
+    'strain_quantum': (PlantConfig.strain_quantum, float_descriptor(
         'ADC strain quantum (LSB), 0 = none [-]', 0.0, 1.0)),
-    'noise_seed': (0, int_descriptor('Seed of the noise generator [-]', 0, 2 ** 31 - 1)),
-    'amplifier_gain': (1.0, float_descriptor(
+    'noise_seed': (PlantConfig.noise_seed, int_descriptor(
+        'Seed of the noise generator [-]', 0, 2 ** 31 - 1)),
+    'amplifier_gain': (PlantConfig.amplifier_gain, float_descriptor(
         'Amplifier gain, applied = gain * command [V/V]', 1e-6, 1e3)),
-    'voltage_min_v': (-100.0, float_descriptor('Lower piezo voltage limit [V]', -1e4, 1e4)),
-    'voltage_max_v': (250.0, float_descriptor('Upper piezo voltage limit [V]', -1e4, 1e4)),
-    'disturbance_step_v': (0.0, float_descriptor(
+    'voltage_min_v': (PlantConfig.voltage_min_v, float_descriptor(
+        'Lower piezo voltage limit [V]', -1e4, 1e4)),
+    'voltage_max_v': (PlantConfig.voltage_max_v, float_descriptor(
+        'Upper piezo voltage limit [V]', -1e4, 1e4)),
+    'disturbance_step_v': (PlantConfig.disturbance_step_v, float_descriptor(
         'Injected input disturbance: step size, added after the voltage limits and not '
         'reported (a matched unknown force; F_w = b1 d on a one-mode model) [V]', -1e4, 1e4)),
-    'disturbance_step_time_s': (0.0, float_descriptor(
+    'disturbance_step_time_s': (PlantConfig.disturbance_step_time_s, float_descriptor(
         'Simulated time the disturbance step starts [s]', 0.0, 1e7)),
-    'disturbance_sine_amplitude_v': (0.0, float_descriptor(
+    'disturbance_sine_amplitude_v': (PlantConfig.disturbance_sine_amplitude_v, float_descriptor(
         'Injected input disturbance: sine amplitude [V]', -1e4, 1e4)),
-    'disturbance_sine_frequency_hz': (0.0, float_descriptor(
+    'disturbance_sine_frequency_hz': (PlantConfig.disturbance_sine_frequency_hz, float_descriptor(
         'Injected input disturbance: sine frequency [Hz]', 0.0, 1e5)),
     'mode': ('lockstep', text_descriptor("Scheduling: 'lockstep' or 'realtime'")),
     'realtime_scheduler': ('deadline', text_descriptor(
