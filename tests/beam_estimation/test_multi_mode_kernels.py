@@ -1,7 +1,7 @@
 """The small-matrix kernels behind MultiModeEstimator.step: Cholesky on the graded matrices,
-the LAPACK gufunc called directly and its public fallback, lambda_min(P) along a whole run,
-the non-symmetric law of a per-parameter Gamma, the reuse of a held extraction, pickling,
-and the modal_every_n_samples option."""
+the LAPACK routines the kernels call against scipy's and numpy's, lambda_min(P) along a
+whole run, the non-symmetric law of a per-parameter Gamma, the reuse of a held extraction,
+pickling, and the modal_every_n_samples option."""
 
 import pickle
 
@@ -10,11 +10,13 @@ from beam_plant.simulation import ExactSimulator
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+import scipy.linalg.lapack
 
 from beam_estimation import multi_mode
 from beam_estimation.multi_mode import (
     AdaptiveGains,
     EstimatorSettings,
+    lapack,
     METHODS,
     MultiModeEstimator,
 )
@@ -66,12 +68,10 @@ def test_cholesky_solve_is_the_jacobi_scaled_computation(
     matrix = graded_matrices[name]
     scale = power_of_two_scale(matrix)
     scaled = matrix * scale[:, None] * scale[None, :]
-    print(f'\n{name}: diagonal spans {np.ptp(np.log10(np.diagonal(matrix))):.1f} decades, '
-          f'cond {np.linalg.cond(matrix):.1e}, scaled cond {np.linalg.cond(scaled):.1e}')
     right = np.linspace(1.0, 2.0, matrix.shape[0]) * np.sqrt(np.diagonal(matrix))
-    solution = multi_mode._spd_solve(matrix, right)
-    scaled_solution = multi_mode._spd_solve(scaled, scale * right)
-    assert solution is not None and scaled_solution is not None
+    solution, info = lapack.spd_solve(matrix, right)
+    scaled_solution, scaled_info = lapack.spd_solve(scaled, scale * right)
+    assert info == scaled_info == 0
     assert_array_equal(solution, scale * scaled_solution)
     reference = np.linalg.solve(scaled, scale * right) * scale
     assert_allclose(solution, reference, rtol=1e-10)
@@ -99,24 +99,40 @@ def test_lambda_min_along_a_run_matches_the_scaled_lu_reference() -> None:
             rows.append((out[LAMBDA_P], reference_lambda_min(p)))
     got, want = np.array(rows).T
     error = np.abs(got / want - 1.0)
-    print(f'\nlambda_min(P) over {got.size} samples: max rel. difference to the scaled LU '
-          f'reference {error.max():.1e} (values {want.min():.1e} .. {want.max():.1e})')
     assert np.all(want > 0.0)
     assert error.max() < 1e-9
 
 
-@pytest.mark.parametrize('method', METHODS)
-def test_public_fallbacks_give_the_same_bits(monkeypatch: pytest.MonkeyPatch,
-                                             method: str) -> None:
-    """Without numpy.linalg._umath_linalg the public np.linalg functions are used."""
-    y, u = square_wave_run(0.6)
-    fast = MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method=method)
-    expected = stepped(fast, y, u)
-    monkeypatch.setattr(multi_mode, '_umath_linalg', None)
-    slow = MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method=method)
-    assert_array_equal(stepped(slow, y, u), expected)
-    assert_array_equal(MultiModeEstimator(2, 1.0 / RATE_HZ, POLE, method=method).batch(y, u),
-                       expected)
+def test_kernel_lapack_gives_the_bits_of_scipy_and_numpy(
+        graded_matrices: dict[str, np.ndarray]) -> None:
+    """The LAPACK routines the kernels call are those of scipy.linalg.lapack (dposv, dsygv,
+    dgesv after the same scaling, dgels) and numpy.linalg.eigvals (dgeev): the same bits."""
+    matrix = graded_matrices['adaptive']
+    right = np.linspace(1.0, 2.0, matrix.shape[0]) * np.sqrt(np.diagonal(matrix))
+    solution, info = lapack.spd_solve(matrix, right)
+    assert info == 0
+    assert_array_equal(solution, scipy.linalg.lapack.dposv(matrix, right, 1)[1])
+    p = graded_matrices['P']
+    eigenvalues = scipy.linalg.lapack.dsygv(np.eye(p.shape[0]), p, 1, 'N', 'L')[0]
+    assert lapack.smallest_eigenvalue(p) == 1.0 / eigenvalues[-1]
+    assert lapack.smallest_eigenvalue(-np.eye(7)) == 0.0           # not positive definite
+    general = matrix * np.linspace(0.5, 2.0, matrix.shape[0])[None, :]
+    scale = 1.0 / np.sqrt(np.diagonal(general))
+    expected = scale * scipy.linalg.lapack.dgesv(
+        general * (scale[:, None] * scale[None, :]), scale * right)[2]
+    solution, info = lapack.scaled_solve(general, right)
+    assert info == 0
+    assert_array_equal(solution, expected)
+    companion = np.eye(4, k=-1)
+    companion[0] = [-0.4, -0.6, -0.04, -0.01]
+    real, imag, info = lapack.eigenvalues(companion)
+    assert info == 0
+    assert_array_equal(real + 1j * imag, np.linalg.eigvals(companion))
+    design = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 7.0]])
+    target = np.array([1.0, -1.0, 2.0])
+    solution, info = lapack.least_squares(design, target)
+    assert info == 0
+    assert_allclose(solution, np.linalg.lstsq(design, target, rcond=None)[0], rtol=1e-13)
 
 
 @pytest.mark.parametrize('method', METHODS)
@@ -182,7 +198,7 @@ def test_frozen_steps_reuse_the_extraction() -> None:
 
 
 def test_pickled_estimator_continues_identically() -> None:
-    """The regressor's generated code is rebuilt on unpickling."""
+    """The state is plain arrays: a pickled copy continues as the original does."""
     y, u = square_wave_run(0.5)
     estimator = MultiModeEstimator(2, 1.0 / RATE_HZ, POLE)
     stepped(estimator, y[:200], u[:200])
@@ -190,11 +206,10 @@ def test_pickled_estimator_continues_identically() -> None:
     assert_array_equal(stepped(copy, y[200:], u[200:]), stepped(estimator, y[200:], u[200:]))
 
 
-def test_side_by_side_batch_shares_only_what_is_equal(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_side_by_side_batch_equals_each_batch() -> None:
     """batch_side_by_side (what SideBySide.batch runs) gives each estimator's own batch bit
-    for bit: laws that share settings and state share the filters, P, Q and lambda_min(P);
-    one with another forgetting rate, and one whose state was advanced before, compute their
-    own. Refused samples inside the run, and a run in pieces."""
+    for bit: laws that share settings and state, one with another forgetting rate, and one
+    whose state was advanced before. Refused samples inside the run, and a run in pieces."""
     y, u = square_wave_run(1.2)
     y[300], u[640] = np.nan, np.inf
 
@@ -214,19 +229,10 @@ def test_side_by_side_batch_shares_only_what_is_equal(monkeypatch: pytest.Monkey
     separate = [np.concatenate([estimator.batch(y[a:b], u[a:b])
                                 for a, b in zip(edges, edges[1:])]) for estimator in alone]
     together = make()
-    passes = []
-    regression_pass = MultiModeEstimator._regression_pass
-    monkeypatch.setattr(MultiModeEstimator, '_regression_pass', lambda self, *args: (
-        passes.append(self.method) or regression_pass(self, *args)))
     pieces = [multi_mode.batch_side_by_side(together, y[a:b], u[a:b])
               for a, b in zip(edges, edges[1:])]
-    # Six runs of finite samples (the pieces, split at the two refused samples), each with
-    # one pass for the four equal estimators and one for each of the other two; the one
-    # ahead has one more (its first piece). Alone: 37.
-    assert len(passes) == 3 * 6 + 1
     for index, expected in enumerate(separate):
         assert_array_equal(np.concatenate([piece[index] for piece in pieces]), expected)
-    assert all(estimator._shared is None for estimator in together)
     assert [e.rejected_updates for e in together] == [e.rejected_updates for e in alone]
 
 

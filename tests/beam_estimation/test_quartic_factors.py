@@ -84,8 +84,6 @@ def test_exact_quartic_is_as_accurate_as_its_companion_eigenvalues(
     eig = np.array(sorted((abs(r), -r.real / abs(r)) for r in roots if r.imag > 0))
     our_error = np.abs(ours / exact - 1.0).max()
     eig_error = np.abs(eig / exact - 1.0).max()
-    print(f'\nfactors {factors}: rel. error of omega, zeta: Newton {our_error:.1e}, '
-          f'companion {eig_error:.1e}')
     assert our_error <= 8 * np.finfo(float).eps
     assert our_error <= max(eig_error, 8 * np.finfo(float).eps)
 
@@ -106,7 +104,7 @@ def test_extraction_agrees_with_the_companion_eigenvalues() -> None:
     got = np.concatenate([estimate.natural_frequency, estimate.damping_ratio], axis=1)
     reference = np.array([companion_modes(theta) for theta in thetas])
     assert_allclose(got, reference, rtol=1e-12)
-    extractor = multi_mode._ModalExtractor(2, POLE, None)
+    extractor = multi_mode.ModalExtractor(2, POLE, None)
     with np.errstate(all='ignore'):
         rows, valid = extractor(thetas)
     ones = [extractor.one(theta.tolist()) for theta in thetas]
@@ -133,7 +131,7 @@ def test_fallbacks(case: str) -> None:
         theta = theta_of_modes((40.0, 250.0), (1e-9, 1e-9))
     else:
         theta = np.full(7, np.nan)
-    extractor = multi_mode._ModalExtractor(2, POLE, None)
+    extractor = multi_mode.ModalExtractor(2, POLE, None)
     values, valid = extractor.one(theta.tolist())
     with np.errstate(all='ignore'):
         rows, valids = extractor(theta[None])
@@ -176,7 +174,7 @@ def test_verdict_agrees_with_the_companion_eigenvalues() -> None:
     heavy damping): valid exactly where np.roots finds two pairs with zeta < 0.99, away from
     the boundary, and the same omega and zeta there."""
     rng = np.random.default_rng(8)
-    extractor = multi_mode._ModalExtractor(2, POLE, None)
+    extractor = multi_mode.ModalExtractor(2, POLE, None)
     checked = {True: 0, False: 0}
     for _ in range(400):
         kind = rng.integers(3)
@@ -210,7 +208,6 @@ def test_verdict_agrees_with_the_companion_eigenvalues() -> None:
             assert_allclose(values[:4], [upper[0][0], upper[1][0], zetas[0], zetas[1]],
                             rtol=1e-9)
         checked[valid] += 1
-    print(f'\nchecked {checked[True]} valid, {checked[False]} invalid')
     assert checked[True] > 50 and checked[False] > 50
 
 
@@ -224,7 +221,7 @@ def test_rescaled_and_unscaled_coefficients_agree(exponent: int) -> None:
     second = np.array([1.0, 2 * 0.1 * 250.0 * scale, (250.0 * scale) ** 2])
     numerator = -2.0 * 9.64 * second + 2.0 * 16.1493 * first
     theta = parameters_from_transfer_function(numerator, np.convolve(first, second), pole)
-    extractor = multi_mode._ModalExtractor(2, pole, None)
+    extractor = multi_mode.ModalExtractor(2, pole, None)
     values, valid = extractor.one(theta.tolist())
     with np.errstate(all='ignore'):
         rows, valids = extractor(theta[None])
