@@ -5,11 +5,12 @@ Scenario of Section 4.4.1: the I/O model (4.25) (preset 'thesis_io_two_mode', fr
 square wave of amplitude 0.1 at 7 Hz, u(t) = 0.1 sign(sin(2 pi 7 t)) with u = +0.1 on the
 first half period (MATLAB's square()), Lambda = (s + 100)^4, the thesis's gains for all three
 laws in the order of Theta in (4.8), Theta_hat(0) = 0 (not given in the thesis). Estimates are
-read at t = 10 s. Run with ``-s`` for the tables.
+read at t = 10 s.
 """
 
 import math
 
+from beam_bringup import multi_mode_study
 from beam_msgs_py.thesis import (
     IO_MODEL_DAMPING_RATIO,
     IO_MODEL_INPUT_GAIN,
@@ -80,15 +81,11 @@ def true_theta(model: LinearBeamModel) -> np.ndarray:
 @pytest.fixture(scope='module')
 def table_runs() -> dict[int, dict[str, object]]:
     """The Table 4.1 scenario at 10 kHz and 800 Hz, all three laws with the thesis gains."""
-    model = make_preset('thesis_io_two_mode')
     runs: dict[int, dict[str, object]] = {}
     for rate in (10000, 800):
-        count = int(DURATION_S * rate) + 1
-        y, u = simulate(model, rate, square_wave(rate, count))
+        y, u = multi_mode_study.scenario_samples(rate)
         entry: dict[str, object] = {'y': y, 'u': u}
-        for method in METHODS:
-            estimator = MultiModeEstimator(2, 1.0 / rate, POLE, method=method)
-            entry[method] = (estimator, estimator.batch(y, u))
+        entry.update(multi_mode_study.table_4_1_runs(rate))
         runs[rate] = entry
     return runs
 
@@ -97,76 +94,55 @@ def relative(values: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return (np.asarray(values) - truth) / truth
 
 
-def describe(output: np.ndarray, estimator: MultiModeEstimator) -> str:
-    """One table row: omega, zeta at t = 10 s, or why there are none."""
-    if output[VALID]:
-        return '  '.join(f'{v:12.7g}' for v in output[MODAL])
-    _, denominator = transfer_function_from_parameters(
-        output[:7], 2, estimator.filter_pole_rad_s)
-    roots = ', '.join(f'{r:.4g}' for r in np.roots(denominator))
-    return f'invalid: denominator roots {roots}'
-
-
 # ---------------------------------------------------------------------------------------
 # Table 4.1
 # ---------------------------------------------------------------------------------------
 
+# The adaptive rows of this code's Table 4.1 (relative errors of omega1, omega2, zeta1,
+# zeta2 at t = 10 s), as the docs print them; set by the regressor's residual, not by
+# rounding.
+ADAPTIVE_RELATIVE_ERRORS = {10000: (6.43e-12, -1.13e-9, -1.40e-9, 2.85e-8),
+                            800: (-1.55e-7, 1.10e-5, -2.99e-5, 7.97e-4)}
+
+
 def test_table_4_1_scenario(table_runs: dict[int, dict[str, object]]) -> None:
-    print('\nTable 4.1 scenario: thesis_io_two_mode from rest, u = 0.1 sign(sin(2 pi 7 t)), '
-          'Lambda = (s + 100)^4, thesis gains, Theta_hat(0) = 0, t = 10 s')
-    print(f'{"":26s}{"omega1":>12s}  {"omega2":>12s}  {"zeta1":>12s}  {"zeta2":>12s}')
-    for label, row in TABLE_4_1.items():
-        print(f'{"thesis " + label:26s}' + '  '.join(f'{v:12.7g}' for v in row))
     for rate in (10000, 800):
-        for method in METHODS:
-            estimator, out = table_runs[rate][method]
-            print(f'{f"{rate} Hz " + LABELS[method]:26s}{describe(out[-1], estimator)}')
-    print('relative error against the true values (this work | thesis Table 4.1)')
-    for rate in (10000, 800):
-        for method in METHODS:
-            _, out = table_runs[rate][method]
-            ours = ('  '.join(f'{v:+9.2e}' for v in relative(out[-1, MODAL], TRUE_MODAL))
-                    if out[-1, VALID] else 'invalid'.ljust(43))
-            theirs = '  '.join(f'{v:+9.2e}' for v in relative(
-                TABLE_4_1[LABELS[method]], TRUE_MODAL))
-            print(f'  {rate:5d} Hz {LABELS[method]:14s} {ours} | {theirs}')
-    theta = true_theta(make_preset('thesis_io_two_mode'))
-    for rate in (10000, 800):
-        estimator, out = table_runs[rate]['adaptive']
-        print(f'  {rate:5d} Hz adaptive b_bar = {out[-1, B_BAR]} (true {IO_MODEL_INPUT_GAIN}), '
-              f'Theta_hat rel. error {np.abs(relative(out[-1, :7], theta)).max():.1e}, '
-              f'lambda_min(P) = {out[-1, LAMBDA_P]:.3e}')
+        rows = multi_mode_study.table_4_1(rate, {m: table_runs[rate][m] for m in METHODS})
+        assert [row.method for row in rows] == list(METHODS)
+        for row in rows:
+            _, out = table_runs[rate][row.method]
+            assert row.valid == bool(out[-1, VALID])
+            if row.valid:
+                assert_array_equal(row.values, out[-1, MODAL])
+                assert_array_equal(row.relative_error, relative(out[-1, MODAL], TRUE_MODAL))
+            assert_allclose(row.published_relative_error,
+                            relative(TABLE_4_1[LABELS[row.method]], TRUE_MODAL))
+        adaptive = rows[0]
+        assert_allclose(adaptive.relative_error, ADAPTIVE_RELATIVE_ERRORS[rate], rtol=0.01)
+        # From zeros the gradient law has no valid modes at 10 s (see the docs).
+        assert not rows[1].valid and rows[2].valid
+    # The adaptive law settles within 0.05 % (omega) and 0.5 % (zeta) after about 4 s.
     for rate in (10000, 800):
         _, out = table_runs[rate]['adaptive']
         errors = np.abs(relative(out[:, MODAL], TRUE_MODAL))
         outside = ~((errors[:, :2] < 5e-4).all(axis=1) & (errors[:, 2:] < 5e-3).all(axis=1))
-        settled = (np.flatnonzero(outside)[-1] + 1) / rate if outside.any() else 0.0
-        print(f'  {rate:5d} Hz adaptive stays within 0.05 % (omega) and 0.5 % (zeta) from '
-              f't = {settled:.3f} s')
-    _, adaptive = table_runs[10000]['adaptive']
-    final = adaptive[-1]
+        assert 3.0 < (np.flatnonzero(outside)[-1] + 1) / rate < 5.0
+    _, adaptive_out = table_runs[10000]['adaptive']
+    final = adaptive_out[-1]
     assert final[VALID] == 1.0
     assert np.all(np.abs(relative(final[OMEGA], TRUE_MODAL[:2])) < 5e-4)
     assert np.all(np.abs(relative(final[ZETA], TRUE_MODAL[2:])) < 5e-3)
     # Beyond the pass mark: with an exact regressor the law lands far inside it.
     assert np.all(np.abs(relative(final[MODAL], TRUE_MODAL)) < 1e-6)
     assert_allclose(final[B_BAR], IO_MODEL_INPUT_GAIN, rtol=1e-6)
+    theta = true_theta(make_preset('thesis_io_two_mode'))
+    assert np.abs(relative(final[:7], theta)).max() < 1e-6
 
 
 def test_output_hold_orders_at_800_hz() -> None:
-    """Report: the adaptive law at 800 Hz for each output hold (FOH = order 1)."""
-    model = make_preset('thesis_io_two_mode')
-    rate = 800
-    y, u = simulate(model, rate, square_wave(rate, int(DURATION_S * rate) + 1))
-    print('\nadaptive law, 800 Hz, t = 10 s, relative errors of omega1, omega2, zeta1, zeta2')
-    errors = {}
-    for order in (1, 2, 3):
-        estimator = MultiModeEstimator(
-            2, 1.0 / rate, POLE, settings=EstimatorSettings(output_hold_order=order))
-        final = estimator.batch(y, u)[-1]
-        errors[order] = np.abs(relative(final[MODAL], TRUE_MODAL)).max()
-        print(f'  hold order {order}: '
-              + '  '.join(f'{v:+9.2e}' for v in relative(final[MODAL], TRUE_MODAL)))
+    """The adaptive law at 800 Hz for each output hold (FOH = order 1)."""
+    errors = {order: np.abs(values).max()
+              for order, values in multi_mode_study.hold_order_errors(800).items()}
     assert errors[3] < errors[1]
 
 
@@ -244,7 +220,6 @@ def test_reference_regression_identity_is_exact(
         scale = np.abs(y).max()
         assert_allclose(y_reference, y, rtol=0, atol=1e-12 * scale)
         residual = np.abs(y - psi_reference @ theta).max() / scale
-        print(f'\n{rate} Hz: exact-filter residual |y - Theta^T Psi| / max|y| = {residual:.1e}')
         assert residual < 1e-11
 
 
@@ -264,7 +239,6 @@ def test_regression_identity_with_sampled_output(
     """The residual y - Theta^T Psi = s^4/Lambda y + sum a_i s^i/Lambda y -
     sum b_j s^j/Lambda u of (4.7) with the regressor built from samples only."""
     theta = true_theta(make_preset('thesis_io_two_mode'))
-    print('\nresidual |y - Theta^T Psi| / max|y| and worst y-filter error / max|filter|')
     residuals = {}
     for rate, (y, u, _, psi_reference) in identity_data.items():
         for order in (1, 2, 3):
@@ -274,8 +248,7 @@ def test_regression_identity_with_sampled_output(
                 np.abs(psi[:, c] - psi_reference[:, c]).max()
                 / np.abs(psi_reference[:, c]).max() for c in range(3, 7))
             residuals[rate, order] = residual
-            print(f'  {rate:5d} Hz  hold order {order}: residual {residual:.2e}, '
-                  f'y-filter error {filter_error:.2e}')
+            assert filter_error < 1e-3
     assert residuals[10000, 3] < 2e-8           # the '~1e-8' of the exact-regressor case
     assert residuals[10000, 1] < 5e-6
     assert residuals[800, 3] < 2e-5
@@ -395,8 +368,6 @@ def test_estimator_publishes_finite_fallbacks(table_runs: dict[int, dict[str, ob
             invalid = np.flatnonzero(out[1:, VALID] == 0.0) + 1
             assert_array_equal(out[invalid, 7:13], out[invalid - 1, 7:13])
     _, gradient = table_runs[10000]['gradient']
-    print(f'\ngradient law: {int((gradient[:, VALID] == 0).sum())} of {len(gradient)} samples '
-          'without a valid extraction')
 
 
 # ---------------------------------------------------------------------------------------
@@ -418,7 +389,6 @@ def test_thesis_gains_stay_finite(table_runs: dict[int, dict[str, object]]) -> N
     adaptive, _ = table_runs[10000]['adaptive']
     inverse = adaptive.inverse_gain
     # H = (H^-1)^-1 would hold entries near 1e22; the estimator never forms it.
-    print(f'\nH^-1 diagonal at 10 s: {np.diagonal(inverse)}')
 
 
 @pytest.mark.parametrize('method', METHODS)
@@ -440,12 +410,6 @@ def test_lambda_min_is_accurate(table_runs: dict[int, dict[str, object]]) -> Non
     estimator, out = table_runs[10000]['adaptive']
     p, _ = estimator.auxiliary_matrices
     reference = jacobi_lambda_min(p)
-    raw = float(np.linalg.eigvalsh(p)[0])
-    bound = np.finfo(float).eps * np.linalg.norm(p, 2)
-    print(f'\nlambda_min(P) at 10 s: estimator {out[-1, LAMBDA_P]:.12e} (rel. error '
-          f'{abs(out[-1, LAMBDA_P] / reference - 1):.1e}), long-double Jacobi {reference:.12e}; '
-          f'eigvalsh(P) rel. error {abs(raw / reference - 1):.1e}, its bound eps ||P|| / '
-          f'lambda_min = {bound / reference:.1e}')
     assert_allclose(out[-1, LAMBDA_P], reference, rtol=1e-9)
 
 
@@ -496,8 +460,6 @@ def test_freezing_bounds_drift_without_excitation() -> None:
     y, u = simulate(make_preset('thesis_io_two_mode'), rate, plant_input)
     y = y + 1e-5 * np.random.default_rng(7).standard_normal(count)
     start, stop = int(excited_s * rate), int((excited_s + quiet_s) * rate)
-    print('\nexcitation loss: drift of omega1, omega2, zeta1, zeta2 over the 60 s without '
-          'input (max |x(t) - x(10 s)| / x_true)')
     for method in ('adaptive', 'ls'):
         monitor = EstimatorSettings(monitor_forgetting_rate_per_s=1.0)
         pilot = MultiModeEstimator(2, 1.0 / rate, POLE, method=method, settings=monitor)
@@ -514,14 +476,9 @@ def test_freezing_bounds_drift_without_excitation() -> None:
             assert np.all(np.isfinite(out))
             drift = np.abs(out[start:stop, MODAL] - out[start, MODAL]).max(axis=0) / TRUE_MODAL
             runs[label] = (estimator, out, drift)
-            print(f'  {method:8s} {label:17s} '
-                  + '  '.join(f'{v:8.1e}' for v in drift)
-                  + f'   frozen {out[start:stop, FROZEN].mean():5.1%} of the quiet stretch')
         estimator, out, drift = runs['frozen below 5 %']
         frozen = out[start:stop, FROZEN] == 1.0
         first = start + int(np.argmax(frozen))
-        print(f'    frozen {((first - start) / rate):.2f} s after the input stopped; '
-              f'level {pilot.excitation_level:.2e} -> threshold {threshold:.2e}')
         assert first - start < 5 * rate                    # the monitor reacts in seconds
         assert np.all(frozen[first - start:])              # and stays frozen while quiet
         assert np.all(out[first:stop, :7] == out[first, :7])       # no drift at all
@@ -541,7 +498,8 @@ def test_freezing_bounds_drift_without_excitation() -> None:
 
 def streaming_data(n_modes: int, rate: int = 1000, seconds: float = 1.5
                    ) -> tuple[np.ndarray, np.ndarray]:
-    model = make_preset({1: 'thesis_one_mode', 2: 'thesis_io_two_mode'}[n_modes])
+    model = make_preset({1: 'thesis_one_mode', 2: 'thesis_io_two_mode',
+                         3: 'thesis_three_mode'}[n_modes])
     count = int(seconds * rate)
     y, u = simulate(model, rate, square_wave(rate, count))
     y = y + 1e-6 * np.random.default_rng(3).standard_normal(count)
@@ -556,12 +514,16 @@ def make_estimator(method: str, n_modes: int, threshold: float = 0.0) -> MultiMo
         gains = GradientGains(adaptation_gain=(1e16, 1e12, 1e18))
     if n_modes == 1 and method == 'ls':
         gains = LeastSquaresGains(initial_covariance=(1e20, 1e20, 1e22))
+    if n_modes == 3:        # the thesis gives no gains for three modes
+        gains = {'adaptive': AdaptiveGains(80.0, (1e22,) * 11, 0.1),
+                 'gradient': GradientGains(adaptation_gain=(1e12,) * 11),
+                 'ls': LeastSquaresGains(initial_covariance=(1e22,) * 11)}[method]
     settings = EstimatorSettings(monitor_forgetting_rate_per_s=5.0, freeze_threshold=threshold)
     return MultiModeEstimator(n_modes, 1e-3, POLE, method=method, gains=gains,
                               settings=settings)
 
 
-@pytest.mark.parametrize('n_modes', [1, 2])
+@pytest.mark.parametrize('n_modes', [1, 2, 3])
 @pytest.mark.parametrize('method', METHODS)
 def test_batch_equals_repeated_step(method: str, n_modes: int) -> None:
     y, u = streaming_data(n_modes)
@@ -586,9 +548,9 @@ def test_batch_equals_repeated_step(method: str, n_modes: int) -> None:
     assert_allclose(by_batch, by_step, rtol=1e-12, atol=0.0)
     assert_allclose(by_batch_again, by_step_again, rtol=1e-12, atol=0.0)
     assert batched.rejected_updates == stepped.rejected_updates == 3
-    identical = np.array_equal(by_batch, by_step) and np.array_equal(by_batch_again,
-                                                                     by_step_again)
-    print(f'\n{method} n = {n_modes}: batch == step to 1e-12 (bit for bit: {identical})')
+    # One kernel runs both: equal to the bit.
+    assert_array_equal(by_batch, by_step)
+    assert_array_equal(by_batch_again, by_step_again)
 
 
 def test_regressor_batch_equals_step() -> None:
@@ -659,9 +621,6 @@ def test_one_mode_estimation_with_the_section_4_4_2_gains() -> None:
     estimator = MultiModeEstimator(1, 1.0 / rate, POLE)
     assert estimator.gains == thesis_gains('adaptive', 1)
     final = estimator.batch(y, u)[-1]
-    print(f'\nn = 1 at 1 kHz, t = 10 s: omega {final[3]:.7g} (true '
-          f'{truth.natural_frequency[0]:.7g}), zeta {final[4]:.6g} '
-          f'({truth.damping_ratio[0]:.6g}), b_bar {final[5]:.6g} ({truth.input_gain[0]:.6g})')
     assert_allclose(final[3:6], [truth.natural_frequency[0], truth.damping_ratio[0],
                                  truth.input_gain[0]], rtol=2e-3)
 
