@@ -1,17 +1,16 @@
-"""Cost of each estimator node's measurement callback, per sample.
+"""Cost of every estimator node's and every controller law node's callback, as a ratio.
 
-Each node is built in-process and its ``on_measurement`` callback is called directly with
-prepared measurements of a 7 Hz square-wave run of the one-mode plant, so the figure is the
-whole callback: decode, admission, the algorithm, encode and publish (no subscriber). The
-measurements are the bytes the subscription delivers (as the plant packs them); the column
-"objects" feeds message objects instead (the general decode; rclpy would have spent about
-13 us more per sample deserialising them, in the executor, not counted here). The
-target is <= 50 us per sample for each node, so that all of them fit in the 1250 us of an
-800 Hz loop. The multi-mode laws are also timed with ``modal_every_n_samples`` = 4 (the
-extraction at every fourth sample). ``--repeats N`` builds each node N times (alternating
-bytes and objects) and prints the best and the median pass: the best is the cost of the code,
-the median what this virtual machine gave (it has slow phases of seconds, in which the same
-pass takes up to 1.5x as long). Prints only.
+Each node is built in-process and its ``on_measurement`` callback is called directly, so
+the figure is the whole callback: decode, admission, the algorithm, encode and publish (no
+subscriber). Estimator nodes get the bytes the plant publishes (a 7 Hz square-wave run of
+the one-mode plant), controller nodes the measurements of a closed-loop usde run
+(``bench_controller.py``). Every callback is timed on its own; a node's figure is the
+median over its samples, and with ``--repeats N`` the median over N passes, each pass
+running every node once in turn, so that a slow phase of the machine touches all of them.
+The target (issue 11): every node within 3x of the differentiator node's median in the
+same run. Prints only.
+
+Run: ``.venv/bin/python bench/bench_estimator_nodes.py [--repeats N] [--samples N]``.
 """
 
 from __future__ import annotations
@@ -20,10 +19,15 @@ import argparse
 import os
 import statistics
 import time
+from typing import Any, Callable
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(101 + os.getpid() % 100))
 
+import bench_controller  # noqa: E402
+from beam_control.controller_node import ControllerNode  # noqa: E402
+from beam_control.controllers import LAWS  # noqa: E402
 from beam_msgs_py import contracts  # noqa: E402
 from beam_msgs_py.serialized_writer import joint_state_writer  # noqa: E402
 from beam_plant.plant import PlantConfig, PlantSimulation  # noqa: E402
@@ -32,86 +36,130 @@ import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-SAMPLES = 4000
 RATE_HZ = 800.0
+TARGET_RATIO = 3.0
+REFERENCE = 'differentiator'
+WARMUP_SAMPLES = 200
 
 
-def node_factories() -> list[tuple[str, object, list[Parameter]]]:
+def estimator_cases() -> list[tuple[str, Any, list[Parameter]]]:
+    """(name, node class, parameters) of every estimator node configuration timed."""
     from beam_estimation.differentiator_node import DifferentiatorNode
+    from beam_estimation.multi_mode_node import MultiModeEstimatorNode
     from beam_estimation.one_mode_node import OneModeEstimatorNode
     from beam_estimation.unknown_dynamics_node import UnknownDynamicsEstimatorNode
 
-    cases: list[tuple[str, object, list[Parameter]]] = [
-        ('differentiator', DifferentiatorNode, []),
+    cases: list[tuple[str, Any, list[Parameter]]] = [
+        (REFERENCE, DifferentiatorNode, []),
         ('one_mode_estimator', OneModeEstimatorNode, []),
     ]
     for method in ('usde', 'eso', 'rbfnn'):
         cases.append((f'unknown_dynamics {method}', UnknownDynamicsEstimatorNode,
                       [Parameter('method', value=method)]))
-    try:
-        from beam_estimation.multi_mode_node import MultiModeEstimatorNode
-    except ImportError:
-        return cases
     for method in ('adaptive', 'gradient', 'ls', 'adaptive,gradient,ls'):
         cases.append((f'multi_mode {method}', MultiModeEstimatorNode,
                       [Parameter('method', value=method)]))
-    for method in ('adaptive', 'ls'):
-        cases.append((f'multi_mode {method}, modal every 4', MultiModeEstimatorNode,
-                      [Parameter('method', value=method),
-                       Parameter('modal_every_n_samples', value=4)]))
+    cases.append(('multi_mode adaptive, modal every 4', MultiModeEstimatorNode,
+                  [Parameter('method', value='adaptive'),
+                   Parameter('modal_every_n_samples', value=4)]))
     return cases
 
 
-def messages() -> list[object]:
+def controller_parameters(law: str) -> list[Parameter]:
+    """The parameters bench_controller.py gives the controller node for ``law``."""
+    params = [Parameter(name, value=value)
+              for name, value in bench_controller.CONTROLLER_OVERRIDES.items()]
+    params.append(Parameter('law', value=law))
+    # A watchdog longer than the run: the node is called, not spun, so its timers never fire.
+    params.append(Parameter('stale_after_samples', value=10_000_000))
+    return params
+
+
+def estimator_messages(samples: int) -> list[bytes]:
+    """Measurements of the one-mode plant under a 7 Hz square wave, packed as published."""
     sim = PlantSimulation(PlantConfig(model='ch3_one_mode'))
-    k = np.arange(SAMPLES)
+    k = np.arange(samples)
     commands = np.where(np.sin(2 * np.pi * 7 * k / RATE_HZ) >= 0, 0.5, -0.5)
     measured, _ = sim.batch(commands)
-    return [contracts.MEASUREMENT.encode(contracts.sample_stamp_ns(i, RATE_HZ), row)
+    write = joint_state_writer(contracts.MEASUREMENT)
+    return [write(contracts.sample_stamp_ns(i, RATE_HZ), list(row))
             for i, row in enumerate(measured)]
 
 
-def packed(msgs: list[object]) -> list[bytes]:
-    """The measurements as the plant publishes them (and a raw subscription delivers)."""
-    write = joint_state_writer(contracts.MEASUREMENT)
-    return [write(contracts.stamp_to_ns(msg.header.stamp), list(msg.position))
-            for msg in msgs]
+def controller_messages(samples: int) -> list[object]:
+    """Measurements of a closed-loop usde run (bench_controller.py's signal)."""
+    tip_m, applied_v = bench_controller.record_signal(samples)
+    return [contracts.MEASUREMENT.encode(contracts.sample_stamp_ns(k, RATE_HZ),
+                                         (tip_m[k], 0.0, applied_v[k]))
+            for k in range(samples)]
+
+
+def time_callback(make: Callable[[], Any], messages: list[Any]) -> tuple[float, int]:
+    """Median duration [us] of ``on_measurement`` over ``messages`` (after a warm-up on a
+    node of its own), and the samples the timed node published or answered."""
+    warm = make()
+    for msg in messages[:WARMUP_SAMPLES]:
+        warm.on_measurement(msg)
+    warm.destroy_node()
+    node = make()
+    try:
+        callback = node.on_measurement
+        durations = np.empty(len(messages), dtype=np.int64)
+        clock = time.perf_counter_ns
+        for k, msg in enumerate(messages):
+            start = clock()
+            callback(msg)
+            durations[k] = clock() - start
+        counters = node.counters
+        done = int(counters.get('published', counters.get('samples', 0)))
+        return float(np.median(durations)) * 1e-3, done
+    finally:
+        node.destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--repeats', type=int, default=5,
-                        help='passes over the messages, each with a new node; the best and the '
-                             'median are printed (default 5)')
+    parser.add_argument('--repeats', type=int, default=3,
+                        help='passes over all nodes; the median pass is reported (default 3)')
+    parser.add_argument('--samples', type=int, default=4000,
+                        help='samples per node and pass (default 4000)')
     args = parser.parse_args(argv)
-    objects = messages()
-    inputs = {'bytes': packed(objects), 'objects': objects}
+    estimator_inputs = estimator_messages(args.samples)
+    control_inputs = controller_messages(args.samples)
     context = Context()
-    rclpy.init(context=context)
-    print(f'Estimator node callbacks, {SAMPLES} samples each (target <= 50 us/sample)'
-          + f', best and median of {max(1, args.repeats)} passes; "objects": best pass fed '
-          'message objects')
-    print(f'{"node":<38} {"best":>8} {"median":>8} {"objects":>8} {"published":>10}')
-    print(f'{"":<38} {"[us/sample]":>26}')
+    rclpy.init(context=context, args=['--ros-args', '--log-level', 'warn'])
+    cases: list[tuple[str, Callable[[], Any], list[Any]]] = []
+    for name, factory, params in estimator_cases():
+        cases.append((name, lambda f=factory, p=params: f(context=context,
+                                                          parameter_overrides=p),
+                      estimator_inputs))
+    for law in LAWS:
+        cases.append((f'controller {law}', lambda law=law: ControllerNode(
+            context=context, parameter_overrides=controller_parameters(law)),
+            control_inputs))
+    medians: dict[str, list[float]] = {name: [] for name, _, _ in cases}
+    done: dict[str, int] = {}
     try:
-        for name, factory, params in node_factories():
-            costs: dict[str, list[float]] = {kind: [] for kind in inputs}
-            published = []
-            for _ in range(max(1, args.repeats)):
-                for kind, msgs in inputs.items():
-                    node = factory(context=context, parameter_overrides=params)  # type: ignore
-                    callback = node.on_measurement
-                    start = time.perf_counter()
-                    for msg in msgs:
-                        callback(msg)
-                    costs[kind].append((time.perf_counter() - start) / SAMPLES)
-                    published.append(node.counters['published'])
-                    node.destroy_node()
-            best, median = min(costs['bytes']), statistics.median(costs['bytes'])
-            print(f'{name:<38} {best * 1e6:>8.1f} {median * 1e6:>8.1f} '
-                  f'{min(costs["objects"]) * 1e6:>8.1f} {min(published):>10}')
+        for _ in range(max(1, args.repeats)):
+            for name, make, messages in cases:
+                median, done[name] = time_callback(make, messages)
+                medians[name].append(median)
     finally:
         rclpy.try_shutdown(context=context)
+    reference = statistics.median(medians[REFERENCE])
+    print(f'Node callbacks, median per sample of {args.samples} samples, median of '
+          f'{max(1, args.repeats)} passes; load {os.getloadavg()[0]:.2f}; target: within '
+          f'{TARGET_RATIO:g}x of the {REFERENCE} node')
+    print(f'{"node":<40} {"median [us]":>11} {"ratio":>7} {"target":>7} {"samples":>8}')
+    failed = 0
+    for name, _, _ in cases:
+        median = statistics.median(medians[name])
+        ratio = median / reference
+        verdict = 'PASS' if ratio <= TARGET_RATIO else 'FAIL'
+        failed += verdict == 'FAIL'
+        print(f'{name:<40} {median:>11.1f} {ratio:>6.2f}x {verdict:>7} {done[name]:>8}')
+    print(f'{len(cases) - failed} of {len(cases)} nodes within {TARGET_RATIO:g}x of the '
+          f'{REFERENCE} node')
     return 0
 
 

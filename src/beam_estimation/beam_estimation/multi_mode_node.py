@@ -23,7 +23,6 @@ from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
-from beam_estimation.chains import SideBySide
 from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.multi_mode import (
     AdaptiveGains,
@@ -32,6 +31,7 @@ from beam_estimation.multi_mode import (
     LeastSquaresGains,
     METHODS,
     MultiModeEstimator,
+    MultiModeSideBySide,
     thesis_gains,
 )
 
@@ -74,7 +74,7 @@ def _given(values: list[float]) -> bool:
 def method_gains(method: str, n_modes: int, values: dict[str, Any]) -> Any:
     """The gains of one method: the thesis's, with any given parameter replacing them."""
     try:
-        base = thesis_gains(method, n_modes)
+        base: Any = thesis_gains(method, n_modes)
     except ValueError:
         base = None
     try:
@@ -107,7 +107,7 @@ def method_gains(method: str, n_modes: int, values: dict[str, Any]) -> Any:
         raise ValueError(f'{method} gains: {error}') from None
 
 
-def make_multi_mode(sample_period_s: float, values: dict[str, Any]) -> SideBySide:
+def make_multi_mode(sample_period_s: float, values: dict[str, Any]) -> MultiModeSideBySide:
     """The estimator(s) a node's parameter values describe."""
     methods = [m.strip() for m in str(values['method']).split(',') if m.strip()]
     unknown = [m for m in methods if m not in METHODS]
@@ -119,7 +119,7 @@ def make_multi_mode(sample_period_s: float, values: dict[str, Any]) -> SideBySid
         forgetting_rate_per_s=float(values['forgetting_rate_per_s']),
         freeze_threshold=float(values['freeze_threshold']),
         modal_every_n_samples=int(values['modal_every_n_samples']))
-    return SideBySide({
+    return MultiModeSideBySide({
         method: MultiModeEstimator(
             n_modes, sample_period_s, float(values['filter_pole_rad_s']), method=method,
             gains=method_gains(method, n_modes, values), settings=settings)
@@ -167,7 +167,7 @@ class MultiModeEstimatorNode(EstimatorNode):
                 bytes_publisher(self._pub_modal, write_modal))
 
     def step_algorithm(self, y: float, u: float) -> list[float]:
-        """The outputs as a list of floats (``SideBySide.step_list``)."""
+        """The outputs as a list of floats (``MultiModeSideBySide.step_list``)."""
         return self.algorithm.step_list(y, u)
 
     def publish_if_finite(self, stamp_ns: int, outputs: Any) -> bool:

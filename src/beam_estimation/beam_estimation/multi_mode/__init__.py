@@ -38,12 +38,13 @@ from beam_estimation.multi_mode.parameterisation import (
     transfer_function_from_parameters,
 )
 from beam_estimation.multi_mode.regressor import HOLD_ORDERS, IORegressor
-from beam_estimation.multi_mode.side_by_side import batch_side_by_side
+from beam_estimation.multi_mode.side_by_side import batch_side_by_side, MultiModeSideBySide
 
 __all__ = [
     'AdaptiveGains', 'EstimatorSettings', 'GradientGains', 'HOLD_ORDERS', 'IORegressor',
     'LeastSquaresGains', 'MAX_DAMPING_RATIO', 'MAX_MODES', 'METHODS', 'MethodGains',
-    'ModalEstimate', 'ModalExtractor', 'MultiModeEstimator', 'batch_side_by_side',
+    'ModalEstimate', 'ModalExtractor', 'MultiModeEstimator', 'MultiModeSideBySide',
+    'batch_side_by_side',
     'default_tip_mode_shape_values', 'extract_modal_parameters', 'filter_coefficients',
     'parameter_count', 'parameter_names', 'parameters_from_transfer_function',
     'quartic_factors', 'quartic_factors_one', 'thesis_gains',

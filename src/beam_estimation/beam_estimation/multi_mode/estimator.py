@@ -7,7 +7,7 @@ import math
 
 from beam_msgs_py.checks import one_of, positive_number, positive_tuple, same_length
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from beam_estimation.multi_mode import layout as at
 from beam_estimation.multi_mode.extraction import ModalExtractor
@@ -28,6 +28,8 @@ from beam_estimation.multi_mode.parameterisation import (
     parameter_names,
 )
 from beam_estimation.multi_mode.regressor import pack_regressor
+
+IntArray = NDArray[np.int64]
 
 
 class MultiModeEstimator:
@@ -147,9 +149,34 @@ class MultiModeEstimator:
             + tuple(f'b_bar{i}_m_per_s2_V' for i in range(1, n + 1))
             + ('lambda_min_P', 'excitation_level', 'modal_valid', 'adaptation_frozen'))
         self._row = np.empty((1, len(self.channel_names)))
+        self._arrays = ((self._ints,), (self._config,), (self._state,))
         self._one_y = np.empty(1)
         self._one_u = np.empty(1)
         self.reset()
+
+    def kernel_arrays(self) -> tuple[IntArray, FloatArray, FloatArray]:
+        """(ints, config, state): the arrays the kernels take (see :mod:`.layout`)."""
+        return self._ints, self._config, self._state
+
+    def shares_filters_with(self, other: MultiModeEstimator) -> bool:
+        """Whether the filters and P, Q, the monitor of ``other`` are set up as ours (the
+        condition for running side by side in one kernel call)."""
+        mine, theirs = self._ints, other._ints
+        if (mine[at.N], mine[at.HOLD], mine[at.LEVELS]) != (
+                theirs[at.N], theirs[at.HOLD], theirs[at.LEVELS]):
+            return False
+        order, width = int(mine[at.ORDER]), int(mine[at.HOLD]) + 1
+        regions = [(at.O_COUPLING, order * order), (at.O_INPUT, order),
+                   (at.O_HOLD_TABLE, width * order * width),
+                   (at.O_PSI_COEF, self.parameter_count * order),
+                   (at.O_DECAYS, int(mine[at.LEVELS]))]
+        same = bool(self._config[at.F_DECAY] == other._config[at.F_DECAY]
+                    and self._config[at.F_HALF_DT] == other._config[at.F_HALF_DT])
+        for offset, count in regions:
+            a, b = int(mine[offset]), int(theirs[offset])
+            same = same and np.array_equal(self._config[a:a + count],
+                                           other._config[b:b + count])
+        return same
 
     def _vector(self, name: str, values: tuple[float, ...]) -> FloatArray:
         items = np.array(positive_tuple(name, values))
@@ -275,16 +302,16 @@ class MultiModeEstimator:
         """
         self._one_y[0] = y
         self._one_u[0] = u
-        run_samples(self._ints, self._config, self._state, self._one_y, self._one_u,
-                    self._row)
+        run_samples(self._arrays[0], self._arrays[1], self._arrays[2], self._one_y,
+                    self._one_u, (self._row,))
         return self._row[0].copy()
 
     def step_list(self, y: float, u: float) -> list[float]:
         """:meth:`step` as a new list of floats (for a node, which packs floats)."""
         self._one_y[0] = y
         self._one_u[0] = u
-        run_samples(self._ints, self._config, self._state, self._one_y, self._one_u,
-                    self._row)
+        run_samples(self._arrays[0], self._arrays[1], self._arrays[2], self._one_y,
+                    self._one_u, (self._row,))
         return self._row[0].tolist()
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
@@ -292,5 +319,5 @@ class MultiModeEstimator:
         :meth:`step`, sample after sample."""
         ys, us = same_length(y, u)
         out = np.empty((ys.size, len(self.channel_names)))
-        run_samples(self._ints, self._config, self._state, ys, us, out)
+        run_samples(self._arrays[0], self._arrays[1], self._arrays[2], ys, us, (out,))
         return out
