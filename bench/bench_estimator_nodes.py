@@ -25,12 +25,12 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(101 + os.getpid() % 100))
 
-import bench_controller  # noqa: E402
 from beam_control.controller_node import ControllerNode  # noqa: E402
 from beam_control.controllers import LAWS  # noqa: E402
 from beam_msgs_py import contracts  # noqa: E402
 from beam_msgs_py.serialized_writer import joint_state_writer  # noqa: E402
 from beam_plant.plant import PlantConfig, PlantSimulation  # noqa: E402
+import bench_controller  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
