@@ -2,11 +2,13 @@
 
 The samples come from the thesis_io_two_mode preset driven by a 7 Hz square wave (exact ZOH). Each
 estimator is built as its node builds it (node parameter defaults) and run with batch().
-Target: all of them together in <= 3 s (>= 20x real time). The three multi-mode laws are
-timed each on its own (a node per law) and side by side (one node with
+Target (issue 11): all of them together (differentiator, one-mode, USDE, ESO, RBFNN and the
+three multi-mode laws) at least 20x faster than real time, i.e. in <= 3 s. The three
+multi-mode laws are timed each on its own (a node per law) and side by side (one node with
 ``method:=adaptive,gradient,ls``, which computes the filters, P, Q and lambda_min(P) once
-for the three); the total is given both ways. ``--repeats N`` reports the median of N runs
-of each case. Prints only.
+for the three); the total is given both ways. Each case first runs once on 1 s of the
+samples (compiled kernels load from their cache there). ``--repeats N`` reports the median
+of N runs of each case, the cases taken in turn. Prints only.
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ import numpy as np  # noqa: E402
 
 RATE_HZ = 1000.0
 SECONDS = 60.0
+TARGET_FACTOR = 20.0
+WARMUP_SAMPLES = 1000
 LAWS = ('adaptive', 'gradient', 'ls')
 SIDE_BY_SIDE = ','.join(LAWS)
 
@@ -50,39 +54,52 @@ def main(argv: list[str] | None = None) -> int:
     y, u = measured[:, 0], measured[:, 2]
     dt = 1.0 / RATE_HZ
     cases = [
-        ('differentiator', lambda: differentiator_node.make_differentiator(
-            dt, defaults(differentiator_node.PARAMETERS)).batch(y)),
-        ('one_mode chain', lambda: one_mode_node.make_chain(
-            dt, defaults(one_mode_node.PARAMETERS)).batch(y, u)),
+        ('differentiator', lambda n=samples: differentiator_node.make_differentiator(
+            dt, defaults(differentiator_node.PARAMETERS)).batch(y[:n])),
+        ('one_mode chain', lambda n=samples: one_mode_node.make_chain(
+            dt, defaults(one_mode_node.PARAMETERS)).batch(y[:n], u[:n])),
     ]
     for method in ('usde', 'eso', 'rbfnn'):
         values = dict(defaults(unknown_dynamics_node.PARAMETERS), method=method)
-        cases.append((f'unknown_dynamics {method}', lambda v=values: (
-            unknown_dynamics_node.make_unknown_dynamics_chain(dt, v).batch(y, u))))
+        cases.append((f'unknown_dynamics {method}', lambda n=samples, v=values: (
+            unknown_dynamics_node.make_unknown_dynamics_chain(dt, v).batch(y[:n], u[:n]))))
     for method in LAWS + (SIDE_BY_SIDE,):
         values = dict(defaults(multi_mode_node.PARAMETERS), method=method)
-        cases.append((f'multi_mode {method}', lambda v=values: (
-            multi_mode_node.make_multi_mode(dt, v).batch(y, u))))
+        cases.append((f'multi_mode {method}', lambda n=samples, v=values: (
+            multi_mode_node.make_multi_mode(dt, v).batch(y[:n], u[:n]))))
+    for _, run in cases:
+        run(WARMUP_SAMPLES)
     print(f'batch() over {SECONDS:g} s of {RATE_HZ:g} Hz samples ({samples} samples)'
           + (f', median of {args.repeats} runs' if args.repeats > 1 else ''))
-    print(f'{"estimator":<34} {"time [s]":>9} {"x real time":>12}')
-    times = {}
-    for name, run in cases:
-        elapsed = []
-        for _ in range(max(1, args.repeats)):
-            start = time.perf_counter()
+    print(f'load {os.getloadavg()[0]:.2f}; "cpu" is the CPU time of this process, which '
+          'a loaded machine inflates less than the wall time')
+    print(f'{"estimator":<34} {"time [s]":>9} {"x real time":>12} {"cpu [s]":>9}')
+    elapsed: dict[str, list[float]] = {name: [] for name, _ in cases}
+    cpu: dict[str, list[float]] = {name: [] for name, _ in cases}
+    bad: dict[str, int] = {}
+    for _ in range(max(1, args.repeats)):
+        for name, run in cases:
+            start, start_cpu = time.perf_counter(), time.process_time()
             out = run()
-            elapsed.append(time.perf_counter() - start)
-        times[name] = statistics.median(elapsed)
-        bad = int(np.sum(~np.isfinite(out)))
-        note = f'   ({bad} non-finite outputs!)' if bad else ''
-        print(f'{name:<34} {times[name]:>9.3f} {SECONDS / times[name]:>12.0f}{note}')
-    others = sum(t for name, t in times.items() if not name.startswith('multi_mode'))
-    together = others + times[f'multi_mode {SIDE_BY_SIDE}']
-    apart = others + sum(times[f'multi_mode {law}'] for law in LAWS)
-    print(f'{"all together, laws side by side":<34} {together:>9.3f} {SECONDS / together:>12.0f}'
-          '   (target <= 3 s)')
-    print(f'{"all together, a node per law":<34} {apart:>9.3f} {SECONDS / apart:>12.0f}')
+            elapsed[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - start_cpu)
+            bad[name] = int(np.sum(~np.isfinite(out)))
+    times = {name: statistics.median(values) for name, values in elapsed.items()}
+    cpu_times = {name: statistics.median(values) for name, values in cpu.items()}
+    for name, _ in cases:
+        note = f'   ({bad[name]} non-finite outputs!)' if bad[name] else ''
+        print(f'{name:<34} {times[name]:>9.3f} {SECONDS / times[name]:>12.0f} '
+              f'{cpu_times[name]:>9.3f}{note}')
+    for label, law_cases in (('all together, laws side by side', [SIDE_BY_SIDE]),
+                             ('all together, a node per law', list(LAWS))):
+        chosen = [name for name in times if not name.startswith('multi_mode')] + [
+            f'multi_mode {law}' for law in law_cases]
+        total = sum(times[name] for name in chosen)
+        total_cpu = sum(cpu_times[name] for name in chosen)
+        verdict = 'PASS' if SECONDS / total >= TARGET_FACTOR else 'FAIL'
+        print(f'{label:<34} {total:>9.3f} {SECONDS / total:>12.0f} {total_cpu:>9.3f}   '
+              f'(target >= {TARGET_FACTOR:g}x: {verdict}; on CPU time '
+              f'{SECONDS / total_cpu:.0f}x)')
     return 0
 
 
