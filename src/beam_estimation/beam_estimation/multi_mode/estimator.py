@@ -140,6 +140,7 @@ class MultiModeEstimator:
         self._config[at.F_ADAPTATION] = adaptation
         self._config[at.F_THRESHOLD] = settings.freeze_threshold
         self._state = state.array()
+        self.bind(self._ints[None, :], self._config[None, :], self._state[None, :])
         self._initial_memory = initial_memory
         self._theta0 = theta0
         self.channel_names: tuple[str, ...] = (
@@ -148,15 +149,20 @@ class MultiModeEstimator:
             + tuple(f'zeta{i}' for i in range(1, n + 1))
             + tuple(f'b_bar{i}_m_per_s2_V' for i in range(1, n + 1))
             + ('lambda_min_P', 'excitation_level', 'modal_valid', 'adaptation_frozen'))
-        self._row = np.empty((1, len(self.channel_names)))
-        self._arrays = ((self._ints,), (self._config,), (self._state,))
+        self._row = np.empty((1, 1, len(self.channel_names)))
         self._one_y = np.empty(1)
         self._one_u = np.empty(1)
         self.reset()
 
     def kernel_arrays(self) -> tuple[IntArray, FloatArray, FloatArray]:
-        """(ints, config, state): the arrays the kernels take (see :mod:`.layout`)."""
+        """(ints, config, state): the flat arrays the kernels take (see :mod:`.layout`)."""
         return self._ints, self._config, self._state
+
+    def bind(self, ints: IntArray, config: FloatArray, state: FloatArray) -> None:
+        """Keep the kernel arrays in rows (1, width) of larger arrays (the rows of laws run
+        side by side), which must hold this estimator's values at the front."""
+        self._rows = (ints, config, state)
+        self._ints, self._config, self._state = ints[0], config[0], state[0]
 
     def shares_filters_with(self, other: MultiModeEstimator) -> bool:
         """Whether the filters and P, Q, the monitor of ``other`` are set up as ours (the
@@ -302,22 +308,20 @@ class MultiModeEstimator:
         """
         self._one_y[0] = y
         self._one_u[0] = u
-        run_samples(self._arrays[0], self._arrays[1], self._arrays[2], self._one_y,
-                    self._one_u, (self._row,))
-        return self._row[0].copy()
+        run_samples(*self._rows, self._one_y, self._one_u, self._row)
+        return self._row[0, 0].copy()
 
     def step_list(self, y: float, u: float) -> list[float]:
         """:meth:`step` as a new list of floats (for a node, which packs floats)."""
         self._one_y[0] = y
         self._one_u[0] = u
-        run_samples(self._arrays[0], self._arrays[1], self._arrays[2], self._one_y,
-                    self._one_u, (self._row,))
-        return self._row[0].tolist()
+        run_samples(*self._rows, self._one_y, self._one_u, self._row)
+        return self._row[0, 0].tolist()
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
         """Outputs (N, len(channel_names)) for samples y (N,) [m], u (N,) [V]: the kernel of
         :meth:`step`, sample after sample."""
         ys, us = same_length(y, u)
-        out = np.empty((ys.size, len(self.channel_names)))
-        run_samples(self._arrays[0], self._arrays[1], self._arrays[2], ys, us, (out,))
-        return out
+        out = np.empty((1, ys.size, len(self.channel_names)))
+        run_samples(*self._rows, ys, us, out)
+        return out[0]

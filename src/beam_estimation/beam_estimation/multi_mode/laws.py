@@ -232,17 +232,17 @@ def publish(ints: IntArray, state: FloatArray, out: FloatArray) -> None:
 
 
 @numba.njit(cache=True, error_model='numpy')
-def run_samples(ints: tuple[IntArray, ...], config: tuple[FloatArray, ...],
-                state: tuple[FloatArray, ...], ys: FloatArray, us: FloatArray,
-                out: tuple[FloatArray, ...]) -> None:
+def run_samples(ints: IntArray, config: FloatArray, state: FloatArray, ys: FloatArray,
+                us: FloatArray, out: FloatArray) -> None:
     """Samples y_k [m], u [V] held over [t_(k-1), t_k), one after the other, through one or
-    more estimators (tuples of their arrays) whose filter and memory settings are equal;
-    out[m][k] is estimator m's published vector after sample k. A non-finite sample, or one
-    whose filters or memories would not be finite, is refused: nothing changes and the
-    output repeats. Estimators in the same state share :func:`_advance_shared`."""
+    more estimators of equal filter and memory settings (row m of ``ints``, ``config``,
+    ``state`` is estimator m's); out[m, k] is estimator m's published vector after sample
+    k. A non-finite sample, or one whose filters or memories would not be finite, is
+    refused: nothing changes and the output repeats. Estimators in the same state share
+    :func:`_advance_shared`."""
     first = ints[0]
     order, p, count = first[at.ORDER], first[at.P], first[at.LEVELS]
-    members = len(ints)
+    members = ints.shape[0]
     chain = np.empty((2, order))
     psi = np.empty(p)
     outer = np.empty((p + 1, p))
@@ -264,10 +264,11 @@ def run_samples(ints: tuple[IntArray, ...], config: tuple[FloatArray, ...],
         computed = False
         ok = False
         for m in range(members):
+            mine, settings, values = ints[m], config[m], state[m]
             if not finite:
-                ints[m][at.REJECTED] += 1
-            elif ints[m][at.SAMPLE] == 0:           # k = 0: nothing advances
-                accept_sample(ints[m], state[m], y, chain, psi)
+                mine[at.REJECTED] += 1
+            elif mine[at.SAMPLE] == 0:              # k = 0: nothing advances
+                accept_sample(mine, values, y, chain, psi)
             else:
                 if m == 0 or same[m]:
                     if not computed:
@@ -275,14 +276,14 @@ def run_samples(ints: tuple[IntArray, ...], config: tuple[FloatArray, ...],
                                              outer, shared, levels)
                         computed = True
                     accepted = ok and _advance_member(
-                        ints[m], config[m], state[m], y, chain, psi, outer, shared, levels,
+                        mine, settings, values, y, chain, psi, outer, shared, levels,
                         memory_layer, candidate)
                 else:
                     accepted = _advance_shared(
-                        ints[m], config[m], state[m], y, u, own_chain, own_psi, own_outer,
+                        mine, settings, values, y, u, own_chain, own_psi, own_outer,
                         own_shared, own_levels) and _advance_member(
-                        ints[m], config[m], state[m], y, own_chain, own_psi, own_outer,
+                        mine, settings, values, y, own_chain, own_psi, own_outer,
                         own_shared, own_levels, memory_layer, candidate)
                 if not accepted:
-                    ints[m][at.REJECTED] += 1
-            publish(ints[m], state[m], out[m][k])
+                    mine[at.REJECTED] += 1
+            publish(mine, values, out[m, k])
