@@ -106,7 +106,8 @@ def test_lambda_min_along_a_run_matches_the_scaled_lu_reference() -> None:
 def test_kernel_lapack_gives_the_bits_of_scipy_and_numpy(
         graded_matrices: dict[str, np.ndarray]) -> None:
     """The LAPACK routines the kernels call are those of scipy.linalg.lapack (dposv, dsygv,
-    dgesv after the same scaling, dgels) and numpy.linalg.eigvals (dgeev): the same bits."""
+    dgesv after the same scaling) and numpy.linalg.eigvals (dgeev): the same bits; the
+    least-squares solve (dgeqr2, dorm2r, dtrtrs) against numpy's lstsq."""
     matrix = graded_matrices['adaptive']
     right = np.linspace(1.0, 2.0, matrix.shape[0]) * np.sqrt(np.diagonal(matrix))
     solution, info = lapack.spd_solve(matrix, right)

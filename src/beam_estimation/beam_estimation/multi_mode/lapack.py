@@ -4,7 +4,7 @@ The routines are scipy's public Cython LAPACK (:mod:`scipy.linalg.cython_lapack`
 addresses (numba's ``get_cython_function_address``) are registered with LLVM under a name
 (``llvmlite.binding.add_symbol``) that the kernels call as external functions, so that the
 kernels can be cached. The same routines as ``scipy.linalg.lapack.dposv``/``dgesv``/
-``dsygv``, without a Python call per matrix.
+``dsygv``/``dgeev``, without a Python call per matrix.
 Symmetric matrices are passed as they are (a C-ordered exactly symmetric matrix is its own
 Fortran transpose), so the lower triangle LAPACK reads holds the same numbers.
 """
@@ -130,23 +130,33 @@ def eigenvalues(matrix: NDArray[np.float64]) -> tuple[NDArray[np.float64],
     return real, imag, int(ints[3])
 
 
-# dgels(trans, m, n, nrhs, a, lda, b, ldb, work, lwork, info)
-_dgels = _bind('dgels', 11)
+# dgeqr2(m, n, a, lda, tau, work, info); dorm2r(side, trans, m, n, k, a, lda, tau, c, ldc,
+# work, info); dtrtrs(uplo, trans, diag, n, nrhs, a, lda, b, ldb, info): the unblocked
+# Householder QR least squares (what dgels does for small matrices, without its
+# workspace queries).
+_dgeqr2 = _bind('dgeqr2', 7)
+_dorm2r = _bind('dorm2r', 12)
+_dtrtrs = _bind('dtrtrs', 10)
 
 
 @numba.njit(cache=True)
 def least_squares(matrix: NDArray[np.float64], right: NDArray[np.float64]
                   ) -> tuple[NDArray[np.float64], int]:
     """(x, info) minimising ||A x - b|| for a full-rank A (m, n), m >= n, by Householder QR
-    (dgels); info > 0: A is rank deficient."""
+    (dgeqr2, dorm2r, dtrtrs); info > 0: R is singular (A rank deficient)."""
     rows, columns = matrix.shape
     a = matrix.T.copy()                          # Fortran order
     b = right.copy()
-    work_size = 64 * (rows + columns)
-    work = np.zeros(work_size)
-    chars = np.array([ord('N')], dtype=np.uint8)
-    ints = np.array([rows, columns, 1, work_size, 0], dtype=np.int32)
-    _dgels(chars.ctypes, ints[0:].ctypes, ints[1:].ctypes, ints[2:].ctypes, a.ctypes,
-           ints[0:].ctypes, b.ctypes, ints[0:].ctypes, work.ctypes, ints[3:].ctypes,
-           ints[4:].ctypes)
-    return b[:columns].copy(), int(ints[4])
+    tau = np.zeros(columns)
+    work = np.zeros(rows + columns)
+    chars = np.array([ord('L'), ord('T'), ord('U'), ord('N')], dtype=np.uint8)
+    ints = np.array([rows, columns, 1, 0], dtype=np.int32)       # m, n, nrhs, info
+    _dgeqr2(ints[0:].ctypes, ints[1:].ctypes, a.ctypes, ints[0:].ctypes, tau.ctypes,
+            work.ctypes, ints[3:].ctypes)
+    _dorm2r(chars[0:].ctypes, chars[1:].ctypes, ints[0:].ctypes, ints[2:].ctypes,
+            ints[1:].ctypes, a.ctypes, ints[0:].ctypes, tau.ctypes, b.ctypes,
+            ints[0:].ctypes, work.ctypes, ints[3:].ctypes)
+    _dtrtrs(chars[2:].ctypes, chars[3:].ctypes, chars[3:].ctypes, ints[1:].ctypes,
+            ints[2:].ctypes, a.ctypes, ints[0:].ctypes, b.ctypes, ints[0:].ctypes,
+            ints[3:].ctypes)
+    return b[:columns].copy(), int(ints[3])
