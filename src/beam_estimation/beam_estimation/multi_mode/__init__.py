@@ -10,7 +10,7 @@ convention, output hold, integrals, gains of 1e22-1e24, the exact and implicit u
 freezing) is described in docs/estimation-multi-mode.md.
 """
 
-from beam_estimation.multi_mode.estimator import MultiModeEstimator
+from beam_estimation.multi_mode.estimator import compile_kernels, MultiModeEstimator
 from beam_estimation.multi_mode.extraction import (
     extract_modal_parameters,
     MAX_DAMPING_RATIO,
@@ -44,7 +44,7 @@ __all__ = [
     'AdaptiveGains', 'EstimatorSettings', 'GradientGains', 'HOLD_ORDERS', 'IORegressor',
     'LeastSquaresGains', 'MAX_DAMPING_RATIO', 'MAX_MODES', 'METHODS', 'MethodGains',
     'ModalEstimate', 'ModalExtractor', 'MultiModeEstimator', 'MultiModeSideBySide',
-    'batch_side_by_side',
+    'batch_side_by_side', 'compile_kernels',
     'default_tip_mode_shape_values', 'extract_modal_parameters', 'filter_coefficients',
     'parameter_count', 'parameter_names', 'parameters_from_transfer_function',
     'quartic_factors', 'quartic_factors_one', 'thesis_gains',

@@ -321,7 +321,21 @@ class MultiModeEstimator:
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
         """Outputs (N, len(channel_names)) for samples y (N,) [m], u (N,) [V]: the kernel of
         :meth:`step`, sample after sample."""
-        ys, us = same_length(y, u)
+        ys, us = (np.ascontiguousarray(values) for values in same_length(y, u))
         out = np.empty((1, ys.size, len(self.channel_names)))
         run_samples(*self._rows, ys, us, out)
         return out[0]
+
+
+def compile_kernels() -> None:
+    """Compile (or load from numba's cache) every multi-mode kernel: run once at setup so
+    that the first node start-up does not pay for the compilation."""
+    from beam_estimation.multi_mode.extraction import extract_modal_parameters, quartic_factors
+    from beam_estimation.multi_mode.regressor import IORegressor
+
+    estimator = MultiModeEstimator(2, 1e-3)
+    estimator.step(0.0, 0.0)
+    estimator.batch([1e-3, 2e-3], [0.1, 0.1])
+    IORegressor(1, 1e-3).batch([0.0, 1e-3], [0.0, 0.1])
+    extract_modal_parameters(np.zeros((1, 7)), 2)
+    quartic_factors([1.0], [2.0], [1.0], [0.5])

@@ -260,7 +260,7 @@ class IORegressor:
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
         """Psi (N, 4n - 1) for samples y (N,) [m] and u (N,) [V]; equal to repeated step."""
-        ys, us = same_length(y, u)
+        ys, us = (np.ascontiguousarray(values) for values in same_length(y, u))
         out = np.empty((ys.size, self.parameter_count))
         _regressor_batch(self._ints, self._config, self._state, ys, us, out)
         return out

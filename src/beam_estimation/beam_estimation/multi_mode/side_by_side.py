@@ -67,7 +67,7 @@ def batch_side_by_side(estimators: list[MultiModeEstimator], y: ArrayLike, u: Ar
                        ) -> list[FloatArray]:
     """``[estimator.batch(y, u) for estimator in estimators]``, the law-independent work
     shared where settings and state allow."""
-    ys, us = same_length(y, u)
+    ys, us = (np.ascontiguousarray(values) for values in same_length(y, u))
     outs: list[FloatArray] = [np.empty(0)] * len(estimators)
     for indices in _groups(estimators):
         result = _Group([estimators[i] for i in indices]).batch(ys, us)
@@ -125,7 +125,7 @@ class MultiModeSideBySide:
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
         """Each estimator's batch, side by side: (N, len(channel_names))."""
-        ys, us = same_length(y, u)
+        ys, us = (np.ascontiguousarray(values) for values in same_length(y, u))
         parts = [group.batch(ys, us) for group in self._groups]
         rows = [part[i] for part in parts for i in range(part.shape[0])]
         ordered = [rows[i] for i in self._order]
