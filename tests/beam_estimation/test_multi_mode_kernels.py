@@ -205,6 +205,9 @@ def test_pickled_estimator_continues_identically() -> None:
     stepped(estimator, y[:200], u[:200])
     copy = pickle.loads(pickle.dumps(estimator))
     assert_array_equal(stepped(copy, y[200:], u[200:]), stepped(estimator, y[200:], u[200:]))
+    assert copy.sample_index == estimator.sample_index == y.size
+    assert_array_equal(copy.output, estimator.output)
+    assert_array_equal(copy.inverse_gain, estimator.inverse_gain)
 
 
 def test_side_by_side_batch_equals_each_batch() -> None:

@@ -130,17 +130,14 @@ class MultiModeEstimator:
             at.O_THETA: state.add(theta0), at.O_MODAL: state.add(np.zeros(3 * n)),
             at.O_EXTRACTED_THETA: state.add(np.zeros(p)),
             at.O_EXTRACTED_MODAL: state.add(np.zeros(3 * n + 1))})
-        self._ints = ints.array()
+        self.bind(ints.array()[None, :], config.array()[None, :], state.array()[None, :])
         for key, value in entries.items():
             self._ints[key] = value
-        self._config = config.array()
         self._config[at.F_DECAY] = decay
         self._config[at.F_HALF_DT] = 0.5 * dt
         self._config[at.F_DT] = dt
         self._config[at.F_ADAPTATION] = adaptation
         self._config[at.F_THRESHOLD] = settings.freeze_threshold
-        self._state = state.array()
-        self.bind(self._ints[None, :], self._config[None, :], self._state[None, :])
         self._initial_memory = initial_memory
         self._theta0 = theta0
         self.channel_names: tuple[str, ...] = (
@@ -162,7 +159,20 @@ class MultiModeEstimator:
         """Keep the kernel arrays in rows (1, width) of larger arrays (the rows of laws run
         side by side), which must hold this estimator's values at the front."""
         self._rows = (ints, config, state)
-        self._ints, self._config, self._state = ints[0], config[0], state[0]
+
+    # The flat arrays are views of the rows, not attributes of their own, so that a copy or
+    # a pickle of the estimator keeps one state.
+    @property
+    def _ints(self) -> IntArray:
+        return self._rows[0][0]
+
+    @property
+    def _config(self) -> FloatArray:
+        return self._rows[1][0]
+
+    @property
+    def _state(self) -> FloatArray:
+        return self._rows[2][0]
 
     def shares_filters_with(self, other: MultiModeEstimator) -> bool:
         """Whether the filters and P, Q, the monitor of ``other`` are set up as ours (the
