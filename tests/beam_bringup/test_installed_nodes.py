@@ -133,7 +133,7 @@ def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: obj
 @pytest.mark.parametrize('module, args, fragment', [
     ('beam_estimation.multi_mode_node', ['-p', 'method:=adaptive,magic'], "'method'"),
     ('beam_estimation.unknown_dynamics_node', ['-p', 'method:=kalman'], "'method'"),
-    ('beam_estimation.one_mode_node', ['-p', 'output_gain:=0.0'], "'output_gain'"),
+    ('beam_estimation.one_mode_node', ['-p', 'tip_mode_shape:=0.0'], "'tip_mode_shape'"),
     ('beam_estimation.differentiator_node', ['-p', 'variant:=fancy'], "'variant'"),
     ('beam_control.controller_node', ['-p', 'law:=lqr'], "'law'"),
     ('beam_control.controller_node', ['-p', 'model_input_gain:=0.0'], "'model_input_gain'"),

@@ -334,9 +334,9 @@ def test_bad_gains_are_named(gains: dict, name: str) -> None:
 def test_bad_arguments_are_named() -> None:
     with pytest.raises(ValueError, match='sample_period_s'):
         OneModeEstimator(0.0, 1.0)
-    with pytest.raises(ValueError, match='b11'):
+    with pytest.raises(ValueError, match='model_input_gain'):
         OneModeEstimator(0.001, np.nan)
-    with pytest.raises(ValueError, match='output_gain'):
-        OneModeChain(0.001, 1.0, DifferentiatorSettings(1.0), output_gain=0.0)
+    with pytest.raises(ValueError, match='tip_mode_shape'):
+        OneModeChain(0.001, 1.0, DifferentiatorSettings(1.0), tip_mode_shape=0.0)
     with pytest.raises(ValueError, match='lipschitz_bound'):
         OneModeChain(0.001, 1.0, DifferentiatorSettings(0.0))

@@ -327,7 +327,7 @@ def test_rbf_matches_continuous_law_on_plant_samples():
     h, n = run.period, run.t.size
     rbf = RBFNetworkEstimator(h)
     estimate = rbf.batch(run.x1, run.x2, run.u)[:, 0]
-    gain, rate = rbf.learning_gain, rbf.forgetting_rate_1ps
+    gain, rate = rbf.learning_gain, rbf.forgetting_rate_per_s
 
     def rhs(s, z):
         k = min(int(s / h) + 1, n - 1)
@@ -539,7 +539,7 @@ def test_channel_names():
     (lambda: RBFNetworkEstimator(1e-4, centres=np.zeros((5, 3))), 'centres'),
     (lambda: RBFNetworkEstimator(1e-4, widths=0.0), 'widths'),
     (lambda: RBFNetworkEstimator(1e-4, learning_gain=[1.0, 2.0]), 'learning_gain'),
-    (lambda: RBFNetworkEstimator(1e-4, forgetting_rate_1ps=0.0), 'forgetting_rate_1ps'),
+    (lambda: RBFNetworkEstimator(1e-4, forgetting_rate_per_s=0.0), 'forgetting_rate_per_s'),
     (lambda: RBFNetworkEstimator(1e-4, filter_time_constant_s=math.inf),
      'filter_time_constant_s'),
 ])

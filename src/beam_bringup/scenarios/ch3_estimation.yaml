@@ -16,8 +16,8 @@ processes:
   one_mode:
     module: beam_estimation.one_mode_node
     parameters:
-      b11: 9.64
-      output_gain: -2.0
+      model_input_gain: 9.64
+      tip_mode_shape: -2.0
   plant:
     module: beam_plant.plant_node
     parameters:

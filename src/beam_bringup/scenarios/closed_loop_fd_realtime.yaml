@@ -34,7 +34,7 @@ processes:
     module: beam_estimation.one_mode_node
     parameters:
       sample_rate_hz: 800.0
-      b11: -0.159851          # the controller model's input gain (x1 = tip / W1(L))
+      model_input_gain: -0.159851   # the controller model's input gain (x1 = tip / W1(L))
       gamma_theta1: 1.0e+7    # the thesis's Ch. 3 gains for the FD K = 10 beam
       gamma_theta2: 1.0e+10
       lipschitz_bound: 40.0

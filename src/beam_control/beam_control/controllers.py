@@ -458,7 +458,7 @@ class VibrationController:
         elif s.law == 'usde_rbfnn':
             self._estimator = RBFNetworkEstimator(
                 h, model, widths=s.rbf_width, learning_gain=s.rbf_learning_gain,
-                forgetting_rate_1ps=s.rbf_forgetting_rate_1ps,
+                forgetting_rate_per_s=s.rbf_forgetting_rate_1ps,
                 filter_time_constant_s=s.filter_time_constant_s)
         self._model_parameters = (float(model.stiffness), float(model.damping))
         self._b1 = float(model.input_gain)

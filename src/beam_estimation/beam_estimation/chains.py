@@ -1,7 +1,7 @@
 """Measured tip in, unknown-dynamics estimate out: scaling, velocity, estimator.
 
 :class:`UnknownDynamicsChain` is what the ``unknown_dynamics_estimator`` node runs and what
-offline replay reuses: the tip y [m] is divided by the output gain (W1(L) = -2) to give the
+offline replay reuses: the tip y [m] is divided by the tip mode shape W1(L) = -2 to give the
 modal displacement x1 of (5.3), x2 comes from a :class:`~beam_estimation.velocity.
 VelocitySource`, and one of USDE, ESO or RBFNN estimates F_w.
 """
@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from beam_msgs_py.checks import finite_number
+from beam_msgs_py.thesis import ONE_MODE_MODEL
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -46,17 +48,17 @@ class UnknownDynamicsChain:
     ----------
     estimator : USDE, ExtendedStateObserver or RBFNetworkEstimator
     velocity : VelocitySource
-    output_gain : float
-        Tip displacement per modal displacement [-]; x1 = y / output_gain.
+    tip_mode_shape : float
+        W1(L), tip displacement per modal displacement [-], nonzero; x1 = y / W1(L).
     """
 
     def __init__(self, estimator: Any, velocity: VelocitySource,
-                 output_gain: float = -2.0) -> None:
-        if not (math.isfinite(output_gain) and output_gain != 0.0):
-            raise ValueError(f'output_gain must be finite and non-zero, got {output_gain}')
+                 tip_mode_shape: float = ONE_MODE_MODEL.tip_mode_shape[0]) -> None:
+        self.tip_mode_shape = finite_number('tip_mode_shape', tip_mode_shape)
+        if self.tip_mode_shape == 0.0:
+            raise ValueError(f'tip_mode_shape must be nonzero, got {tip_mode_shape!r}')
         self.estimator = estimator
         self.velocity = velocity
-        self.output_gain = float(output_gain)
         self.channel_names: tuple[str, ...] = (
             ('x1_m', 'x2_m_per_s') + tuple(estimator.channel_names))
         self.rejected_updates = 0
@@ -73,7 +75,7 @@ class UnknownDynamicsChain:
         if not (math.isfinite(y_tip_m) and math.isfinite(u)):
             self.rejected_updates += 1
             return self._last
-        states = self.velocity.step(y_tip_m / self.output_gain)
+        states = self.velocity.step(y_tip_m / self.tip_mode_shape)
         x1, x2 = states.tolist()
         self._last = np.concatenate((states, self.estimator.step(x1, x2, u)))
         return self._last
@@ -90,7 +92,7 @@ class UnknownDynamicsChain:
         accepted = np.isfinite(ys) & np.isfinite(us)
         index = np.flatnonzero(accepted)
         with np.errstate(over='ignore', under='ignore'):  # as float arithmetic in step
-            x1 = ys[index] / self.output_gain
+            x1 = ys[index] / self.tip_mode_shape
         states = self.velocity.batch(x1).reshape(-1, 2)
         outputs = self.estimator.batch(states[:, 0], states[:, 1], us[index])
         rows = np.hstack([states, np.asarray(outputs, dtype=float).reshape(index.size, -1)])

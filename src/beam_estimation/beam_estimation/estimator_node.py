@@ -259,7 +259,9 @@ class EstimatorNode(Node, ABC):
             if admission.first:
                 self._pending = (stamp_ns, y, u)
                 return
-            self.algorithm = self.make_algorithm(self.gate.sample_period_s, self._values)
+            period = self.gate.sample_period_s
+            assert period is not None            # learned from the first two stamps
+            self.algorithm = self.make_algorithm(period, self._values)
             if self._pending is not None:
                 self._process(*self._pending)
                 self._pending = None

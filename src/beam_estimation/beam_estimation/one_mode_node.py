@@ -1,9 +1,11 @@
 """One-mode estimator node: differentiator + adaptive estimator (3.5)-(3.9) of Theta.
 
-The measured tip y is divided by ``output_gain`` (W1(L) = -2) to give the modal
+The measured tip y is divided by ``tip_mode_shape`` (W1(L) = -2) to give the modal
 displacement, differentiated by the Levant differentiator, and fed with the input to the
-adaptive law Theta_hat' = -Gamma W (the stable sign; see thesis-notes.md). Publishes the
-modal states, Theta_hat with the excitation level, and omega/zeta/b11.
+adaptive law Theta_hat' = -Gamma W. That is the opposite sign to the one (3.9) prints: with
+the printed +Gamma W the parameter error grows whenever M is positive definite, and the
+Lyapunov argument of (3.11) only holds for the minus sign. Publishes the modal states,
+Theta_hat with the excitation level, and omega, zeta and the known input gain b11.
 
 Run: ``ros2 run beam_estimation one_mode_estimator`` or
 ``python -m beam_estimation.one_mode_node``.
@@ -18,15 +20,16 @@ from beam_msgs_py import contracts
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
 from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
+from beam_msgs_py.thesis import ONE_MODE_MODEL
 
 from beam_estimation.differentiator import DifferentiatorSettings, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
 from beam_estimation.one_mode import OneModeChain, OneModeGains
 
 PARAMETERS = {
-    'b11': (9.64, float_descriptor('Known modal input gain b11 = z1/m11 [m/(s^2 V)]',
-                                   -1e6, 1e6)),
-    'output_gain': (-2.0, float_descriptor(
+    'model_input_gain': (ONE_MODE_MODEL.input_gain[0], float_descriptor(
+        'Known modal input gain b11 = z1/m11 [m/(s^2 V)]', -1e6, 1e6)),
+    'tip_mode_shape': (ONE_MODE_MODEL.tip_mode_shape[0], float_descriptor(
         'Tip displacement per modal displacement, W1(L) [-]', -1e3, 1e3)),
     'gamma_theta1': (1e11, float_descriptor('Adaptation gain Gamma for Theta1', 0.0, 1e30)),
     'gamma_theta2': (1e8, float_descriptor('Adaptation gain Gamma for Theta2', 0.0, 1e30)),
@@ -49,8 +52,8 @@ def make_chain(sample_period_s: float, values: dict[str, Any]) -> OneModeChain:
     """The estimator chain a node's parameter values describe."""
     if values['differentiator_variant'] not in VARIANTS:
         raise ValueError(f"parameter 'differentiator_variant': choose one of {list(VARIANTS)}")
-    if float(values['output_gain']) == 0.0:
-        raise ValueError("parameter 'output_gain' must not be 0")
+    if float(values['tip_mode_shape']) == 0.0:
+        raise ValueError("parameter 'tip_mode_shape' must not be 0")
     warmup = float(values['warmup_s'])
     gains = OneModeGains(
         adaptation_gain=(float(values['gamma_theta1']), float(values['gamma_theta2'])),
@@ -61,10 +64,10 @@ def make_chain(sample_period_s: float, values: dict[str, Any]) -> OneModeChain:
         excitation_threshold=float(values['excitation_threshold']),
         warmup_s=None if warmup < 0.0 else warmup)
     return OneModeChain(
-        sample_period_s, float(values['b11']),
+        sample_period_s, float(values['model_input_gain']),
         DifferentiatorSettings(lipschitz_bound=float(values['lipschitz_bound']),
                                variant=str(values['differentiator_variant'])),
-        gains, output_gain=float(values['output_gain']))
+        gains, tip_mode_shape=float(values['tip_mode_shape']))
 
 
 class OneModeEstimatorNode(EstimatorNode):
@@ -108,8 +111,9 @@ class OneModeEstimatorNode(EstimatorNode):
         self._publish_states(self._write_states(stamp_ns, (x1, x2)))
         self._publish_params(self._write_params(
             stamp_ns, (theta1, theta2, excitation, frozen)))
+        gain = self.algorithm.estimator.model_input_gain
         self._publish_modal(self._write_modal(
-            stamp_ns, (omega,), velocity=(zeta,), effort=(self.algorithm.estimator.b11,)))
+            stamp_ns, (omega,), velocity=(zeta,), effort=(gain,)))
 
 
 def main(args: Sequence[str] | None = None) -> int:

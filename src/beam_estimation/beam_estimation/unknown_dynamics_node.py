@@ -1,7 +1,7 @@
 """Unknown-dynamics estimator node: USDE (5.4)-(5.5), ESO (5.21) or RBFNN (5.13)-(5.19).
 
 The measured tip is scaled to the modal displacement x1 of (5.3) (divided by
-``output_gain`` = W1(L) = -2), x2 comes from the Euler difference or the Levant
+``tip_mode_shape`` = W1(L) = -2), x2 comes from the Euler difference or the Levant
 differentiator (``velocity_source``), and the chosen estimator gives F_w_hat [m/s^2],
 published on ``/beam/estimation/unknown_dynamics/disturbance`` with x1 and x2.
 
@@ -18,6 +18,7 @@ from beam_msgs_py import contracts
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, text_descriptor
 from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
+from beam_msgs_py.thesis import ONE_MODE_MODEL
 
 from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
 from beam_estimation.estimator_node import EstimatorNode
@@ -26,10 +27,14 @@ from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
 
 PARAMETERS = {
     'method': ('usde', text_descriptor("Estimator: 'usde', 'eso' or 'rbfnn'", read_only=True)),
-    'stiffness_k1': (1532.98, float_descriptor('Nominal k1 of (5.3) [1/s^2]', -1e9, 1e9)),
-    'damping_c1': (1.62, float_descriptor('Nominal c1 of (5.3) [1/s]', -1e6, 1e6)),
-    'input_gain_b1': (9.64, float_descriptor('Nominal b1 of (5.3) [m/(s^2 V)]', -1e6, 1e6)),
-    'output_gain': (-2.0, float_descriptor('Tip per modal displacement W1(L) [-]', -1e3, 1e3)),
+    'model_stiffness_per_s2': (ONE_MODE_MODEL.stiffness_per_s2[0], float_descriptor(
+        'Nominal k1 of (5.3) [1/s^2]', -1e9, 1e9)),
+    'model_damping_per_s': (ONE_MODE_MODEL.damping_per_s[0], float_descriptor(
+        'Nominal c1 of (5.3) [1/s]', -1e6, 1e6)),
+    'model_input_gain': (ONE_MODE_MODEL.input_gain[0], float_descriptor(
+        'Nominal b1 of (5.3) [m/(s^2 V)]', -1e6, 1e6)),
+    'tip_mode_shape': (ONE_MODE_MODEL.tip_mode_shape[0], float_descriptor(
+        'Tip per modal displacement W1(L) [-]', -1e3, 1e3)),
     'velocity_source': ('levant', text_descriptor("x2 from 'euler' or 'levant'")),
     'lipschitz_bound': (100.0, float_descriptor(
         "Levant bound on |x1''| [m/s^2]", 1e-12, 1e12)),
@@ -53,23 +58,23 @@ def make_unknown_dynamics_chain(sample_period_s: float, values: dict[str, Any]
     source = str(values['velocity_source'])
     if source not in VELOCITY_SOURCES:
         raise ValueError(f"parameter 'velocity_source': choose one of {list(VELOCITY_SOURCES)}")
-    model = NominalModel(stiffness=float(values['stiffness_k1']),
-                         damping=float(values['damping_c1']),
-                         input_gain=float(values['input_gain_b1']))
+    model = NominalModel(stiffness=float(values['model_stiffness_per_s2']),
+                         damping=float(values['model_damping_per_s']),
+                         input_gain=float(values['model_input_gain']))
     settings: dict[str, Any] = {
         'usde': {'filter_time_constant_s': float(values['filter_time_constant_s'])},
         'eso': {'observer_bandwidth_rad_s': float(values['observer_bandwidth_rad_s'])},
         'rbfnn': {'filter_time_constant_s': float(values['filter_time_constant_s']),
                   'learning_gain': float(values['rbf_learning_gain']),
-                  'forgetting_rate_1ps': float(values['rbf_forgetting_rate_per_s']),
+                  'forgetting_rate_per_s': float(values['rbf_forgetting_rate_per_s']),
                   'widths': float(values['rbf_width'])},
     }[method]
     estimator = make_unknown_dynamics_estimator(method, sample_period_s, model, settings)
     velocity = VelocitySource(sample_period_s, source, float(values['lipschitz_bound']))
     try:
-        return UnknownDynamicsChain(estimator, velocity, float(values['output_gain']))
+        return UnknownDynamicsChain(estimator, velocity, float(values['tip_mode_shape']))
     except ValueError as error:
-        raise ValueError(f"parameter 'output_gain': {error}") from None
+        raise ValueError(f"parameter 'tip_mode_shape': {error}") from None
 
 
 class UnknownDynamicsEstimatorNode(EstimatorNode):
