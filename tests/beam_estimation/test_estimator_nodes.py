@@ -149,9 +149,6 @@ def test_estimator_node_equals_batch_on_plant_samples(ros_context: object, case:
     topic_columns, batch_columns = COLUMNS[case]
     published = published_matrix(collector, topics, topic_columns)
     expected = reference[:, batch_columns]
-    difference = np.max(np.abs(published - expected[:SAMPLES]))
-    print(f'\n{case}: {SAMPLES} samples, max |node - batch| = {difference:.3e}; last '
-          f'{np.round(published[-1], 6).tolist()}')
     assert_allclose(published, expected[:SAMPLES], rtol=1e-12, atol=1e-12)
     assert estimator.gate.counts['non_finite'] == 0
 
@@ -214,7 +211,6 @@ def test_bad_samples_never_enter_the_state(ros_context: object, case: str) -> No
         for node in (estimator, injector, collector):
             node.destroy_node()
     counts = estimator.gate.counts
-    print(f'\n{case}: gate {counts}')
     assert counts['non_finite'] == 16 and counts['not_later'] == 16
     assert counts['accepted'] == len(good) and counts['bridged_samples'] == 0
     reference = batch(y, u)

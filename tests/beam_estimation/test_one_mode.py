@@ -4,16 +4,28 @@ Scenario of Section 3.3.1: the plant is released at a 0.01 m tip deflection and 
 (u = 0; the thesis applies no voltage in these simulations). Gains are the thesis's:
 Gamma = diag(1e11, 1e8) on the one-mode plant, diag(1e7, 1e10) on the FD K = 10 plant (in the
 order Theta = [Theta1, Theta2] as printed), kf = 0.001 s, l = 0.1 1/s. Theta_hat(0) is zero
-unless a row says '50 % low'. The estimates are read at t = 5 s. Run with ``-s`` for the
-tables.
+unless a row says '50 % low'. The estimates are read at t = 5 s. The studies and their
+tables are in :mod:`beam_bringup.one_mode_study`.
 """
 
 import math
 
-from beam_plant.finite_difference import finite_difference_model
+from beam_bringup.one_mode_study import (
+    CH3_GAINS,
+    ch3_release_table,
+    CH3_THETA,
+    exact_state_estimate,
+    exact_states,
+    fd10_mode_shape,
+    fd10_release_table,
+    fd_truth,
+    relative,
+    released_tip,
+    TIP_LIPSCHITZ,
+)
+from beam_msgs_py.thesis import CH3_INPUT_GAIN as CH3_B11
 from beam_plant.model import LinearBeamModel
 from beam_plant.presets import make_preset
-from beam_plant.simulation import ExactSimulator
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
@@ -27,184 +39,82 @@ from beam_estimation.one_mode import (
     OneModeGains,
 )
 
-RELEASE_M = 0.01
-DURATION_S = 5.0
-CH3_THETA = (0.83, 1600.0)
-CH3_B11 = 9.64
-CH3_GAINS = OneModeGains(adaptation_gain=(1e11, 1e8))
-FD_GAINS = OneModeGains(adaptation_gain=(1e7, 1e10))
-TIP_LIPSCHITZ = 40.0    # m/s^2: the Ch. 3 tip acceleration peaks at 16, the FD tip's at 66
-
-
-def released_tip(model: LinearBeamModel, rate_hz: float) -> np.ndarray:
-    """Tip displacement [m] at t_k = k / rate, k < 5 s * rate, released from rest, u = 0."""
-    simulator = ExactSimulator(model, 1.0 / rate_hz)
-    simulator.reset(model.release_state(RELEASE_M))
-    return simulator.batch(np.zeros(int(round(DURATION_S * rate_hz))))[:, 0]
-
-
-def fd_truth() -> tuple[LinearBeamModel, float, float, float]:
-    """(model, Theta1 = 2 zeta1 omega1, Theta2 = omega1^2, b_bar1) of the FD K = 10 model."""
-    model = finite_difference_model(10)
-    modal = model.modal_parameters()
-    omega = float(modal.natural_frequency[0])
-    return (model, 2.0 * float(modal.damping_ratio[0]) * omega, omega ** 2,
-            float(modal.input_gain[0]))
-
-
-def relative(estimate: float, truth: float) -> float:
-    return (estimate - truth) / truth
-
-
-def chain_final(tip: np.ndarray, rate_hz: float, b11: float, gains: OneModeGains,
-                variant: str = 'implicit', align: bool = True) -> np.ndarray:
-    settings = DifferentiatorSettings(TIP_LIPSCHITZ, variant=variant)
-    chain = OneModeChain(1.0 / rate_hz, b11, settings, gains, align_half_sample=align)
-    out = chain.batch(tip, 0.0)
-    assert chain.rejected_updates == 0
-    assert not chain.estimator.frozen
-    return out[-1]
-
-
-def print_row(label: str, final: np.ndarray, theta1: float, theta2: float) -> None:
-    print(f'{label:<52} {final[2]:>10.5f} {relative(final[2], theta1):>+10.2e} '
-          f'{final[3]:>11.4f} {relative(final[3], theta2):>+10.2e}')
-
-
-def print_header(title: str) -> None:
-    print(f'\n{title}\n{"case":<52} {"Theta1":>10} {"rel":>10} {"Theta2":>11} {"rel":>10}')
-
 
 @pytest.fixture(scope='module')
 def ch3_plant() -> LinearBeamModel:
     return make_preset('ch3_one_mode')
 
 
-def test_ch3_release_10khz(ch3_plant: LinearBeamModel) -> None:
-    tip = released_tip(ch3_plant, 10000.0)
-    print_header('Ch. 3 one-mode plant, 10 kHz, t = 5 s (truth 0.83, 1600)')
-    low = OneModeGains(adaptation_gain=(1e11, 1e8), initial_parameters=(0.415, 800.0))
-    rows = {
-        'implicit, aligned, trapezoid (default)': chain_final(tip, 1e4, CH3_B11, CH3_GAINS),
-        'same, Theta_hat(0) 50 % low': chain_final(tip, 1e4, CH3_B11, low),
-        'implicit, not aligned': chain_final(tip, 1e4, CH3_B11, CH3_GAINS, align=False),
-        'implicit, aligned, first-order hold': chain_final(
-            tip, 1e4, CH3_B11,
-            OneModeGains(adaptation_gain=(1e11, 1e8), filter_method='first_order_hold')),
-        'explicit (thesis form), aligned': chain_final(
-            tip, 1e4, CH3_B11, CH3_GAINS, variant='explicit'),
-        'explicit (thesis form), not aligned': chain_final(
-            tip, 1e4, CH3_B11, CH3_GAINS, variant='explicit', align=False),
-    }
-    for label, final in rows.items():
-        print_row(label, final, *CH3_THETA)
+def check_run(row) -> np.ndarray:
+    assert row.rejected_updates == 0
+    assert not row.frozen
+    return row.final
+
+
+def test_ch3_release_10khz() -> None:
+    rows = ch3_release_table(10000.0)
+    for row in rows.values():
+        check_run(row)
     for label in ('implicit, aligned, trapezoid (default)', 'same, Theta_hat(0) 50 % low'):
-        final = rows[label]
+        final = rows[label].final
         assert abs(relative(final[3], CH3_THETA[1])) <= 0.005      # the brief's bound
         assert abs(relative(final[2], CH3_THETA[0])) <= 0.15
         assert abs(relative(final[3], CH3_THETA[1])) <= 1e-4       # what this chain reaches
         assert abs(relative(final[2], CH3_THETA[0])) <= 1e-3
         assert final[4] == pytest.approx(math.sqrt(final[3]))
         assert final[5] == pytest.approx(final[2] / (2.0 * final[4]))
+    # the figures as printed in the docs (Theta2 +2.7e-6, Theta1 +4.0e-6)
+    rel1, rel2 = rows['implicit, aligned, trapezoid (default)'].relative_errors(*CH3_THETA)
+    assert (f'{rel2:+.1e}', f'{rel1:+.1e}') == ('+2.7e-06', '+4.0e-06')
 
 
-def test_ch3_release_800hz(ch3_plant: LinearBeamModel) -> None:
-    tip = released_tip(ch3_plant, 800.0)
-    print_header('Ch. 3 one-mode plant, 800 Hz, t = 5 s (truth 0.83, 1600)')
-    rows = {
-        'implicit, aligned, trapezoid (default)': chain_final(tip, 800.0, CH3_B11, CH3_GAINS),
-        'implicit, not aligned': chain_final(tip, 800.0, CH3_B11, CH3_GAINS, align=False),
-        'implicit, aligned, first-order hold': chain_final(
-            tip, 800.0, CH3_B11,
-            OneModeGains(adaptation_gain=(1e11, 1e8), filter_method='first_order_hold')),
-        'explicit (thesis form), aligned': chain_final(
-            tip, 800.0, CH3_B11, CH3_GAINS, variant='explicit'),
-    }
-    for label, final in rows.items():
-        print_row(label, final, *CH3_THETA)
-    final = rows['implicit, aligned, trapezoid (default)']
+def test_ch3_release_800hz() -> None:
+    rows = ch3_release_table(800.0)
+    for row in rows.values():
+        check_run(row)
+    final = rows['implicit, aligned, trapezoid (default)'].final
     assert abs(relative(final[3], CH3_THETA[1])) <= 0.01
     assert abs(relative(final[3], CH3_THETA[1])) <= 1e-3
     assert abs(relative(final[2], CH3_THETA[0])) <= 0.01
     # the warping of the trapezoid rule: Theta2_hat = ((2/tau) tan(omega tau / 2))^2, to O(tau^4)
     warped = (2 * 800.0 * math.tan(math.sqrt(CH3_THETA[1]) / (2 * 800.0))) ** 2
     assert final[3] == pytest.approx(warped, rel=2e-5)
+    rel1, rel2 = rows['implicit, aligned, trapezoid (default)'].relative_errors(*CH3_THETA)
+    assert (f'{rel2:+.1e}', f'{rel1:+.1e}') == ('+4.2e-04', '+6.3e-04')
 
 
 def test_fd10_release() -> None:
-    model, theta1, theta2, b11 = fd_truth()
-    print_header(f'FD K = 10 plant, t = 5 s (truth {theta1:.5f}, {theta2:.4f}; '
-                 f'b_bar1 = {b11:.5f})')
-    rows = {}
-    for rate in (10000.0, 800.0):
-        tip = released_tip(model, rate)
-        rows[f'{rate:.0f} Hz, implicit, aligned (default)'] = chain_final(tip, rate, b11, FD_GAINS)
-        rows[f'{rate:.0f} Hz, same with the Ch. 3 gains diag(1e11, 1e8)'] = chain_final(
-            tip, rate, b11, CH3_GAINS)
-        rows[f'{rate:.0f} Hz, warm-up 0.3 s (higher modes decayed)'] = chain_final(
-            tip, rate, b11, OneModeGains(adaptation_gain=(1e7, 1e10), warmup_s=0.3))
-    for label, final in rows.items():
-        print_row(label, final, theta1, theta2)
+    _, theta1, theta2, _ = fd_truth()
+    rows = fd10_release_table()
+    for row in rows.values():
+        check_run(row)
     for rate in ('10000', '800'):
-        final = rows[f'{rate} Hz, implicit, aligned (default)']
+        final = rows[f'{rate} Hz, implicit, aligned (default)'].final
         assert abs(relative(final[3], theta2)) <= 0.02
         assert abs(relative(final[2], theta1)) <= 0.2
-        warm = rows[f'{rate} Hz, warm-up 0.3 s (higher modes decayed)']
+        warm = rows[f'{rate} Hz, warm-up 0.3 s (higher modes decayed)'].final
         assert abs(relative(warm[3], theta2)) <= 1e-3
         assert abs(relative(warm[2], theta1)) <= 0.01
+    assert f'{rows["10000 Hz, implicit, aligned (default)"].final[3]:.1f}' == '1513.1'
 
 
 def test_fd10_mode_shape_matches_the_tip_gain() -> None:
     """With the modal mass rho A L of (2.108), the FD first mode has W1(L) = -2 to 0.6 %.
 
-    So the chain's output gain -2 and the residue-based b_bar1 of the model describe the same
-    modal coordinate (b_bar1 is defined with W1(L) = -2 exactly).
+    So the chain's tip mode shape -2 and the residue-based b_bar1 of the model describe the
+    same modal coordinate (b_bar1 is defined with W1(L) = -2 exactly).
     """
-    model, _, theta2, b_residue = fd_truth()
-    mechanics = model.second_order
-    assert mechanics is not None
-    squared, vectors = scipy.linalg.eigh(mechanics.stiffness, mechanics.mass)
-    beam_mass = 7723.13 * 8.0e-5 * 0.36                        # rho A L [kg]
-    dx = 0.36 / 10
-    shape = vectors[:, 0] * math.sqrt(beam_mass / (dx * vectors[:, 0] @ mechanics.mass
-                                                   @ vectors[:, 0]))
-    shape *= -np.sign(shape[-1])
-    b_shape = (shape @ mechanics.input_vector) / (shape @ mechanics.mass @ shape)
-    print(f'\nFD K = 10: W1(L) = {shape[-1]:.5f}; b_bar1 from the shape {b_shape:.6f}, '
-          f'from the tip residue {b_residue:.6f} (ratio {b_residue / b_shape:.5f}, '
-          f'W1(L)/-2 = {shape[-1] / -2:.5f}); omega1^2 {squared[0]:.4f} = {theta2:.4f}')
-    assert shape[-1] == pytest.approx(-2.0, rel=0.01)
-    assert b_residue == pytest.approx(b_shape * shape[-1] / -2.0, rel=1e-9)
-    assert squared[0] == pytest.approx(theta2, rel=1e-9)
+    shape = fd10_mode_shape()
+    assert shape['tip_mode_shape'] == pytest.approx(-2.0, rel=0.01)
+    assert shape['input_gain_from_residue'] == pytest.approx(
+        shape['input_gain_from_shape'] * shape['tip_mode_shape'] / -2.0, rel=1e-9)
+    assert shape['omega_squared'] == pytest.approx(shape['theta2'], rel=1e-9)
 
 
-def exact_states(model: LinearBeamModel, rate_hz: float, voltage: np.ndarray) -> np.ndarray:
-    """States x_k (N, 2) at t_k, released at 0.01 m, voltage[k] held over [t_k, t_k+1)."""
-    simulator = ExactSimulator(model, 1.0 / rate_hz)
-    simulator.reset(model.release_state(RELEASE_M))
-    states = np.empty((voltage.size, 2))
-    for k, value in enumerate(voltage):
-        states[k] = simulator.state
-        simulator.step(value)
-    return states
-
-
-@pytest.mark.parametrize('excitation', ['free release', '7 Hz square wave, 10 V'])
-def test_exact_states_converge_to_the_truth(ch3_plant: LinearBeamModel,
-                                            excitation: str) -> None:
-    rate = 10000.0
-    n = int(DURATION_S * rate)
-    t = np.arange(n) / rate
-    voltage = np.zeros(n) if excitation == 'free release' else 10.0 * np.sign(
-        np.sin(2 * np.pi * 7.0 * t + 0.1))
-    states = exact_states(ch3_plant, rate, voltage)
-    estimator = OneModeEstimator(1.0 / rate, CH3_B11, CH3_GAINS)
-    held = np.concatenate([[0.0], voltage[:-1]])       # the voltage over [t_k-1, t_k)
-    out = estimator.batch(states[:, 0], states[:, 1], held)
-    errors = [relative(out[-1, i], CH3_THETA[i]) for i in range(2)]
-    print(f'\nexact states, {excitation}, 10 kHz, t = 5 s: Theta_hat = {out[-1, :2]}, '
-          f'relative errors {errors[0]:+.2e}, {errors[1]:+.2e}; '
-          f'lambda_min(M) = {estimator.excitation_level:.3e}')
+@pytest.mark.parametrize('square_wave_v', [0.0, 10.0], ids=['free release', '7 Hz, 10 V'])
+def test_exact_states_converge_to_the_truth(square_wave_v: float) -> None:
+    final, _ = exact_state_estimate(square_wave_v)
+    errors = [relative(final[i], CH3_THETA[i]) for i in range(2)]
     assert max(abs(e) for e in errors) < 1e-4
 
 
@@ -224,10 +134,7 @@ def test_printed_sign_diverges(ch3_plant: LinearBeamModel) -> None:
     thesis = OneModeEstimator(1.0 / rate, CH3_B11,
                               OneModeGains(law='printed', initial_parameters=start))
     thesis_out = thesis.batch(states[:, 0], states[:, 1], 0.0)
-    print(f'\n|Theta2_hat - 1600| after 0.5 s from 800, Gamma = diag(1e3, 1e7): stable '
-          f'{results["stable"]:.3e}, printed {results["printed"]:.3e}; printed with the '
-          f'thesis gains: {thesis.rejected_updates} of {voltage.size} updates refused as '
-          f'non-finite, Theta_hat held at {thesis_out[-1, :2]}')
+    assert np.all(np.isfinite(thesis_out))
     assert results['stable'] < 1.0
     assert results['printed'] > 1e3
     assert thesis.rejected_updates > 0

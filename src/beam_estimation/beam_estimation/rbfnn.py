@@ -30,11 +30,13 @@ THESIS_RBF_CENTRES = np.array(
     [[-10.0, -10.0], [-5.0, -5.0], [0.0, 0.0], [5.0, 5.0], [10.0, 10.0]])
 """Centres mu_i of the Section 5.5 simulation, one row [x1 [m], x2 [m/s]] per neuron."""
 
-# Slots of the scalar state after the counters.
+# Slots of the scalar state after the counters; the arrays follow (see _state_views).
 X2F, X2_PREV, TARGET_PREV = range(2, 5)
-# Slots of the scalar parameters.
-DECAY, W_PREV, W_NOW, INV_KF, K1, C1, B1, P_DECAY, P_PREV, P_NOW, HALF_PERIOD, FROM_FIRST = (
-    range(12))
+SCALAR_STATE = 5
+# Slots of the scalar parameters; the centres, widths and gains follow.
+(DECAY, W_PREV, W_NOW, INV_KF, K1, C1, B1, P_DECAY, P_PREV, P_NOW, HALF_PERIOD, FROM_FIRST,
+ NEURONS) = range(13)
+SCALAR_PARAMS = 13
 
 
 @numba.njit(cache=True, error_model='numpy')
@@ -53,19 +55,24 @@ def _advance_weights(weights: NDArray[np.float64], p_sum: NDArray[np.float64],
 
 
 @numba.njit(cache=True, error_model='numpy')
-def rbfnn_step(state: NDArray[np.float64], params: NDArray[np.float64],
-               weights: NDArray[np.float64], p: NDArray[np.float64], q: NDArray[np.float64],
-               psi_prev: NDArray[np.float64], outer_prev: NDArray[np.float64],
-               centre_x1: NDArray[np.float64], centre_x2: NDArray[np.float64],
-               neg_inv_width_sq: NDArray[np.float64], gain_sqrt: NDArray[np.float64],
-               x1: float, x2: float, u: float, output: NDArray[np.float64]) -> None:
+def rbfnn_step(state: NDArray[np.float64], params: NDArray[np.float64], x1: float, x2: float,
+               u: float, output: NDArray[np.float64]) -> None:
     """Sample k of (5.13)-(5.19) in the scaled state S = G P G, R = G Q, z = G^-1 W_hat.
 
-    A refused sample leaves every array and ``output`` as they were.
+    ``state`` holds the scalars, then z (n), S (n x n), R (n), G Psi and G Psi Psi^T G of the
+    previous sample; ``params`` the scalars, then the centres' x1 and x2, -1/s_i^2 and G
+    (see :func:`rbfnn_layout`). A refused sample leaves ``state`` and ``output`` as they were.
     """
     if not math.isfinite(x1 + x2 + u):
         state[REJECTED] += 1.0
         return
+    n = int(params[NEURONS])
+    weights, p, q, psi_prev, outer_prev = _state_views(state, n)
+    at = SCALAR_PARAMS
+    centre_x1 = params[at:at + n]
+    centre_x2 = params[at + n:at + 2 * n]
+    neg_inv_width_sq = params[at + 2 * n:at + 3 * n]
+    gain_sqrt = params[at + 3 * n:at + 4 * n]
     started = state[SAMPLES] > 0.0
     if started:
         x2f = params[DECAY] * state[X2F] + params[W_PREV] * state[X2_PREV] + params[W_NOW] * x2
@@ -115,17 +122,30 @@ def rbfnn_step(state: NDArray[np.float64], params: NDArray[np.float64],
 
 @numba.njit(cache=True, error_model='numpy')
 def rbfnn_batch(state: NDArray[np.float64], params: NDArray[np.float64],
-                weights: NDArray[np.float64], p: NDArray[np.float64], q: NDArray[np.float64],
-                psi_prev: NDArray[np.float64], outer_prev: NDArray[np.float64],
-                centre_x1: NDArray[np.float64], centre_x2: NDArray[np.float64],
-                neg_inv_width_sq: NDArray[np.float64], gain_sqrt: NDArray[np.float64],
                 x1: NDArray[np.float64], x2: NDArray[np.float64], u: NDArray[np.float64],
                 output: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     """:func:`rbfnn_step` over the samples; row k of ``out`` is the output after sample k."""
     for k in range(x1.shape[0]):
-        rbfnn_step(state, params, weights, p, q, psi_prev, outer_prev, centre_x1, centre_x2,
-                   neg_inv_width_sq, gain_sqrt, x1[k], x2[k], u[k], output)
+        rbfnn_step(state, params, x1[k], x2[k], u[k], output)
         out[k, 0] = output[0]
+
+
+@numba.njit(cache=True)
+def _state_views(state: NDArray[np.float64], n: int) -> tuple[NDArray[np.float64], ...]:
+    """Views of z, S, R, G Psi_(k-1) and G Psi Psi^T G_(k-1) in the flat state."""
+    at = SCALAR_STATE
+    weights = state[at:at + n]
+    p = state[at + n:at + n + n * n].reshape((n, n))
+    at += n + n * n
+    q = state[at:at + n]
+    psi_prev = state[at + n:at + 2 * n]
+    outer_prev = state[at + 2 * n:at + 2 * n + n * n].reshape((n, n))
+    return weights, p, q, psi_prev, outer_prev
+
+
+def rbfnn_state_size(n: int) -> int:
+    """Length of the flat state of an n-neuron network."""
+    return SCALAR_STATE + 3 * n + 2 * n * n
 
 
 class RBFNetworkEstimator(SampledEstimator):
@@ -193,24 +213,17 @@ class RBFNetworkEstimator(SampledEstimator):
         rate = self.forgetting_rate_per_s
         p_decay, p_prev, p_now, _ = first_order_filter_coefficients(1.0 / rate, h)
         m = self.model
-        self.kernel_params = np.array([
-            decay, prev, now, 1.0 / self.filter_time_constant_s, m.stiffness, m.damping,
-            m.input_gain, p_decay, p_prev / rate, p_now / rate, 0.5 * h,
-            1.0 if self.start_from_first_sample else 0.0])
-        self.kernel_state = np.zeros(5)
         # The state is kept scaled by G = Gamma_w^(1/2): S = G P G, R = G Q, z = G^-1 W_hat,
         # so that z' = -(S z - R) has the symmetric matrix the exact step diagonalises.
         self._gain_sqrt = np.sqrt(self.learning_gain)
-        self._scaled_weights = np.zeros(n)
-        self._scaled_p = np.zeros((n, n))
-        self._scaled_q = np.zeros(n)
-        self._scaled_psi_prev = np.zeros(n)
-        self._outer_prev = np.zeros((n, n))
-        self._kernel_arrays = (
-            self.kernel_state, self.kernel_params, self._scaled_weights, self._scaled_p,
-            self._scaled_q, self._scaled_psi_prev, self._outer_prev,
-            np.ascontiguousarray(centre_array[:, 0]), np.ascontiguousarray(centre_array[:, 1]),
-            -1.0 / self.widths ** 2, self._gain_sqrt)
+        self.kernel_params = np.concatenate([
+            [decay, prev, now, 1.0 / self.filter_time_constant_s, m.stiffness, m.damping,
+             m.input_gain, p_decay, p_prev / rate, p_now / rate, 0.5 * h,
+             1.0 if self.start_from_first_sample else 0.0, n],
+            centre_array[:, 0], centre_array[:, 1], -1.0 / self.widths ** 2, self._gain_sqrt])
+        self.kernel_state = np.zeros(rbfnn_state_size(n))
+        (self._scaled_weights, self._scaled_p, self._scaled_q, self._scaled_psi_prev,
+         self._outer_prev) = _state_views(self.kernel_state, n)
 
     @property
     def weights(self) -> NDArray[np.float64]:
@@ -234,15 +247,14 @@ class RBFNetworkEstimator(SampledEstimator):
         return np.exp(-np.einsum('ij,ij->i', offset, offset) / self.widths ** 2)
 
     def _reset_state(self, keep_parameters: bool) -> None:
-        if not keep_parameters:
-            self._scaled_weights[:] = 0.0
-        for array in (self.kernel_state, self._scaled_p, self._scaled_q,
-                      self._scaled_psi_prev, self._outer_prev):
-            array[...] = 0.0
+        kept = self._scaled_weights.copy()
+        self.kernel_state[:] = 0.0
+        if keep_parameters:
+            self._scaled_weights[:] = kept
 
     def _run_one(self, x1: float, x2: float, u: float) -> None:
-        rbfnn_step(*self._kernel_arrays, x1, x2, u, self.output)
+        rbfnn_step(self.kernel_state, self.kernel_params, x1, x2, u, self.output)
 
     def _run_many(self, x1: NDArray[np.float64], x2: NDArray[np.float64],
                   u: NDArray[np.float64], out: NDArray[np.float64]) -> None:
-        rbfnn_batch(*self._kernel_arrays, x1, x2, u, self.output, out)
+        rbfnn_batch(self.kernel_state, self.kernel_params, x1, x2, u, self.output, out)
