@@ -44,14 +44,14 @@ def _advance_weights(weights: NDArray[np.float64], p_sum: NDArray[np.float64],
                      q_sum: NDArray[np.float64], half_period: float) -> NDArray[np.float64]:
     """Exact solution of z' = -(S z - R) over one period for S = p_sum/2, R = q_sum/2 (the
     step means; the halving is folded into h/2). With S = V diag(lambda) V^T, x = lambda h:
-    z_k = V diag(e^-x) V^T z_(k-1) + V diag(h (1 - e^-x)/x) V^T R."""
+    z_k = V (diag(e^-x) V^T z_(k-1) + diag(h (1 - e^-x)/x) V^T R)."""
     eigenvalues, vectors = np.linalg.eigh(p_sum)
     # lambda >= 0 up to round-off; phi1(x) = (1 - e^-x)/x -> 1 as x -> 0 from the clamp.
     x = np.maximum(eigenvalues * half_period, 1e-300)
     decay_minus_one = np.expm1(-x)
-    transition = (vectors * (decay_minus_one + 1.0)) @ vectors.T
-    offset = vectors @ ((half_period * decay_minus_one / x) * (q_sum @ vectors))
-    return transition @ weights - offset
+    modal = ((decay_minus_one + 1.0) * (weights @ vectors)
+             - (half_period * decay_minus_one / x) * (q_sum @ vectors))
+    return vectors @ modal
 
 
 @numba.njit(cache=True, error_model='numpy')
