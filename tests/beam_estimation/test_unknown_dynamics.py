@@ -391,3 +391,23 @@ def test_channel_names():
 def test_invalid_settings_name_the_argument(build, argument):
     with pytest.raises(ValueError, match=argument):
         build()
+
+
+@pytest.mark.parametrize('method', ['usde', 'eso', 'rbfnn'])
+@pytest.mark.parametrize('source', ['euler', 'levant'])
+def test_chain_batch_equals_repeated_step(method, source):
+    """The node's chain (tip -> x1, x2 -> estimator): batch is step repeated."""
+    from beam_estimation.chains import make_unknown_dynamics_estimator, UnknownDynamicsChain
+    from beam_estimation.velocity import VelocitySource
+
+    def chain():
+        return UnknownDynamicsChain(make_unknown_dynamics_estimator(method, 1e-4, MODEL, {}),
+                                    VelocitySource(1e-4, source, 100.0))
+
+    x1, _, u = _samples()
+    y = -2.0 * x1
+    y[50], u[70] = np.nan, np.inf
+    stepped, batched = chain(), chain()
+    rows = np.array([stepped.step(a, b) for a, b in zip(y, u)])
+    assert_allclose(batched.batch(y, u), rows, rtol=1e-12, atol=1e-12)
+    assert stepped.rejected_updates == batched.rejected_updates == 2

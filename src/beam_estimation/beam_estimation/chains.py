@@ -75,10 +75,13 @@ class UnknownDynamicsChain:
         if not (math.isfinite(y_tip_m) and math.isfinite(u)):
             self.rejected_updates += 1
             return self._last
-        states = self.velocity.step(y_tip_m / self.tip_mode_shape)
-        x1, x2 = states.tolist()
-        self._last = np.concatenate((states, self.estimator.step(x1, x2, u)))
-        return self._last
+        x1, x2 = self.velocity.advance(float(y_tip_m) / self.tip_mode_shape)
+        row = np.empty(len(self.channel_names))
+        row[0] = x1
+        row[1] = x2
+        row[2:] = self.estimator.step(x1, x2, float(u))
+        self._last = row
+        return row
 
     def batch(self, y_tip_m: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
         """``step`` over arrays: (N, len(channel_names)).

@@ -16,7 +16,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from beam_estimation.differentiator import LevantDifferentiator
+from beam_estimation.differentiator import levant_step, LevantDifferentiator
 
 VELOCITY_SOURCES = ('euler', 'levant')
 
@@ -80,6 +80,15 @@ class VelocitySource:
             return self._levant.step(x1)
         euler_step(self._euler, self.sample_period_s, float(x1))
         return self._euler[:2].copy()
+
+    def advance(self, x1: float) -> list[float]:
+        """:meth:`step` as a list of two floats (what a chain needs per sample)."""
+        if self._levant is not None:
+            levant = self._levant
+            levant_step(levant.kernel_state, levant.kernel_params, x1)
+            return levant.kernel_state[:2].tolist()
+        euler_step(self._euler, self.sample_period_s, x1)
+        return self._euler[:2].tolist()
 
     def batch(self, x1: ArrayLike) -> NDArray[np.float64]:
         """``step`` over an array: (N, 2)."""
