@@ -51,6 +51,7 @@ class DifferentiatorNode(EstimatorNode):
         self._pub = contracts.DIFFERENTIATOR_STATES.create_publisher(self)
         self._write = joint_state_writer(contracts.DIFFERENTIATOR_STATES)
         self._publish = bytes_publisher(self._pub, self._write)
+        self.compile_kernels()
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:

@@ -150,6 +150,18 @@ class EstimatorNode(Node, ABC):
         if self.input_source == 'command':
             contracts.COMMAND.create_subscription(self, self.on_command, depth, reliability)
 
+    def compile_kernels(self) -> None:
+        """Run one sample through a throwaway algorithm, so that its compiled per-sample
+        kernels are built (or loaded from numba's cache) now and not at the first
+        measurement. Nodes whose algorithm is compiled call this before
+        :meth:`subscribe_inputs`."""
+        kept = self.algorithm
+        self.algorithm = self.make_algorithm(self.gate.sample_period_s or 1e-3, self._values)
+        try:
+            self.step_algorithm(0.0, 0.0)
+        finally:
+            self.algorithm = kept
+
     # -- to implement ----------------------------------------------------------------------
     @abstractmethod
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:

@@ -84,6 +84,7 @@ class OneModeEstimatorNode(EstimatorNode):
         self._publish_states = bytes_publisher(self._pub_states, self._write_states)
         self._publish_params = bytes_publisher(self._pub_params, self._write_params)
         self._publish_modal = bytes_publisher(self._pub_modal, self._write_modal)
+        self.compile_kernels()
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:

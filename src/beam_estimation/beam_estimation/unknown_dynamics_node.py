@@ -85,6 +85,7 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
         self._pub = contracts.DISTURBANCE_ESTIMATE.create_publisher(self)
         self._write: Any = None
         self._publish: Any = None
+        self.compile_kernels()
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
