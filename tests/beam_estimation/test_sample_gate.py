@@ -58,3 +58,8 @@ def test_levant_velocity_of_a_ramp_is_exact() -> None:
     t = np.arange(800) * tau
     out = VelocitySource(tau, 'levant', lipschitz_bound=10.0).batch(0.01 - 0.5 * t)
     assert_allclose(out[-100:, 1], -0.5, atol=1e-9)
+
+
+def test_every_estimator_kernel_compiles() -> None:
+    from beam_estimation.kernels import compile_kernels
+    assert compile_kernels() >= 0.0
