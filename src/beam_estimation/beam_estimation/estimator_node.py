@@ -150,6 +150,18 @@ class EstimatorNode(Node, ABC):
         if self.input_source == 'command':
             contracts.COMMAND.create_subscription(self, self.on_command, depth, reliability)
 
+    def compile_kernels(self) -> None:
+        """Run one sample through a throwaway algorithm, so that its compiled per-sample
+        kernels are built (or loaded from numba's cache) now and not at the first
+        measurement. Nodes whose algorithm is compiled call this before
+        :meth:`subscribe_inputs`."""
+        kept = self.algorithm
+        self.algorithm = self.make_algorithm(self.gate.sample_period_s or 1e-3, self._values)
+        try:
+            self.step_algorithm(0.0, 0.0)
+        finally:
+            self.algorithm = kept
+
     # -- to implement ----------------------------------------------------------------------
     @abstractmethod
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
@@ -259,7 +271,9 @@ class EstimatorNode(Node, ABC):
             if admission.first:
                 self._pending = (stamp_ns, y, u)
                 return
-            self.algorithm = self.make_algorithm(self.gate.sample_period_s, self._values)
+            period = self.gate.sample_period_s
+            assert period is not None            # learned from the first two stamps
+            self.algorithm = self.make_algorithm(period, self._values)
             if self._pending is not None:
                 self._process(*self._pending)
                 self._pending = None
