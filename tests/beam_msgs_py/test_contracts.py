@@ -1,4 +1,4 @@
-"""Topic contracts: conversions, rejection of bad samples, QoS, and the README table."""
+"""Topic contracts: conversions, rejection of bad samples, QoS, and the docs topic table."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from sensor_msgs.msg import JointState
 
 from beam_msgs_py import contracts
 
-README = Path(__file__).resolve().parents[2] / 'README.md'
+TOPICS_PAGE = Path(__file__).resolve().parents[2] / 'docs' / 'topics.md'
 
 
 def test_measurement_round_trip_keeps_values_and_stamp() -> None:
@@ -91,12 +91,12 @@ def test_rosbags_and_rclpy_agree_on_the_wire_format() -> None:
         contracts.MEASUREMENT.decode(bag_msg)
 
 
-def test_readme_topic_table_matches_the_contracts() -> None:
-    text = README.read_text()
+def test_docs_topic_table_matches_the_contracts() -> None:
+    text = TOPICS_PAGE.read_text()
     begin, end = '<!-- topics:begin -->', '<!-- topics:end -->'
-    assert begin in text and end in text, 'README lacks the topic table markers'
+    assert begin in text and end in text, 'docs/topics.md lacks the topic table markers'
     table = text.split(begin, 1)[1].split(end, 1)[0].strip()
     assert table == contracts.markdown_table(), (
-        'README topic table is stale: paste `python -m beam_msgs_py.contracts`')
+        'docs/topics.md topic table is stale: run python scripts/generate_docs.py --only topics')
     for topic in contracts.TOPICS:
         assert f'`{topic.name}`' in table

@@ -2,7 +2,7 @@
 
 The measured tip y is divided by ``output_gain`` (W1(L) = -2) to give the modal
 displacement, differentiated by the Levant differentiator, and fed with the input to the
-adaptive law Theta_hat' = -Gamma W (the stable sign; see thesis-notes.md). Publishes the
+adaptive law Theta_hat' = -Gamma W (the stable sign; see docs/deviations.md). Publishes the
 modal states, Theta_hat with the excitation level, and omega/zeta/b11.
 
 Run: ``ros2 run beam_estimation one_mode_estimator`` or

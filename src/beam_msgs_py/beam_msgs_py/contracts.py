@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 NANOSECONDS_PER_SECOND = 1_000_000_000
 
 #: Sampled streams: reliable and deep, because lockstep and recording must not drop samples
-#: (a depth of 10 drops under bursts, see perf-notes.md). 5000 samples let a slow consumer
+#: (a depth of 10 drops under bursts). 5000 samples let a slow consumer
 #: (an estimator running several laws, the recorder) fall 6 s behind at 800 Hz and catch up
 #: without a loss; the runner waits for the graph to go quiet before it stops the nodes.
 SAMPLE_QOS = QoSProfile(

@@ -419,7 +419,7 @@ class PlantNode(Node):
         In realtime mode with the deadline scheduler this is the loop that keeps time: it
         publishes each sample at its sample time and, in between, spins the executor only
         until the reply arrives or the next sample is due (the structure that missed fewest
-        deadlines in perf-notes.md). As soon as the reply to sample k is in, it steps the
+        deadlines of those measured). As soon as the reply to sample k is in, it steps the
         model and computes sample k+1, then sleeps until t_(k+1) and only publishes it
         then: the measurement goes out on time instead of a model step later. A reply that
         has not come by t_(k+1) is a deadline miss and the step uses the held command, as
