@@ -72,7 +72,7 @@ def estimator_common_parameters() -> str:
 # adapted here and nowhere else.
 
 def closed_loop_results_table() -> str:
-    """The closed-loop study's table: every case and law (about a minute on 2 cores)."""
+    """The closed-loop study's table: every case and law (minutes on a busy 2-core machine)."""
     from beam_bringup import closed_loop_study as study
     cases = study.default_cases()
     return study.format_table([study.run_case(case, quiet=True) for case in cases.values()])
