@@ -122,16 +122,20 @@ def _cpu_model() -> str:
     return platform.processor() or 'unknown'
 
 
+def _load_average() -> str:
+    """The 1, 5 and 15 min load averages (runnable processes; 2 = both cores busy)."""
+    return ' '.join(f'{v:.2f}' for v in os.getloadavg()) if hasattr(os, 'getloadavg') else ''
+
+
 def machine_lines() -> list[str]:
     """The machine a benchmark runs on, as ``key: value`` lines."""
-    load = ' '.join(f'{v:.2f}' for v in os.getloadavg()) if hasattr(os, 'getloadavg') else ''
     return [
         f'date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC',
         f'cpus (nproc): {os.cpu_count()}',
         f'cpu model: {_cpu_model()}',
         f'python: {platform.python_version()}',
         f'os: {platform.system()} {platform.release()}',
-        f'load average before the run (1, 5, 15 min): {load}',
+        f'load average before the run (1, 5, 15 min): {_load_average()}',
     ]
 
 
@@ -146,6 +150,8 @@ def record_bench() -> int:
         sys.stdout.write(line)
         lines.append(line)
     code = process.wait()
+    header.append(f'load average after the run: {_load_average()}')
+    header.append(f'make bench exit code: {code}')
     BENCH_OUTPUT.write_text('\n'.join(header) + f'\n{MACHINE_END}\n' + ''.join(lines))
     print(f'wrote {BENCH_OUTPUT.relative_to(ROOT)} (make bench exit code {code})')
     return code
