@@ -86,6 +86,14 @@ def spillover_table() -> str:
                                  study.SPILLOVER_GAINS, study.SPILLOVER_LOWPASS_HZ)
 
 
+def fd10_sweep_table() -> str:
+    """The gain sweep on ``fd10`` (``--sweep --cases fd10``; 20 min and more on 2 cores)."""
+    from beam_bringup import closed_loop_study as study
+    points = study.gain_sweep(study.default_cases()['fd10'], study.SWEEP_GRIDS['fd10'],
+                              jobs=os.cpu_count() or 1, quiet=True)
+    return study.sweep_table('fd10', points)
+
+
 def thesis_two_mode_spillover_table() -> str:
     """Rightmost pole of the thesis's two-mode model (2.112) under pd (``--spillover``)."""
     from beam_bringup import closed_loop_study as study
@@ -198,6 +206,7 @@ SECTIONS: dict[str, Section] = {
         'parameters.md', _node_parameters('beam_control.excitation_node'), cheap=True),
     'closed-loop-results': Section('control.md', closed_loop_results_table, cheap=False),
     'spillover-fd10': Section('control.md', spillover_table, cheap=False),
+    'sweep-fd10': Section('control.md', fd10_sweep_table, cheap=False),
     'spillover-thesis-two-mode': Section('control.md', thesis_two_mode_spillover_table,
                                          cheap=True),
     'table41-results': Section('estimation.md', table41_results_table, cheap=True),
