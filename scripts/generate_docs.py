@@ -4,7 +4,9 @@ Every generated block of a page under ``docs/`` sits between ``<!-- NAME:begin -
 ``<!-- NAME:end -->``; :data:`SECTIONS` says which function writes it. Run from the
 repository root with the venv's Python:
 
-    python scripts/generate_docs.py                  # rewrite every block
+    python scripts/generate_docs.py                  # rewrite every block (the study and
+                                                     # its gain sweep: half an hour)
+    python scripts/generate_docs.py --cheap          # only the blocks from the code (seconds)
     python scripts/generate_docs.py --check          # exit 1 if a block is stale
     python scripts/generate_docs.py --only topics --only controller-parameters
     python scripts/generate_docs.py --list           # the blocks, their pages and cost
@@ -102,6 +104,7 @@ def thesis_two_mode_spillover_table() -> str:
 
 # Hooks the lead connects once the study modules of the other branches are merged. Each
 # returns the Markdown of its block, or None while it is not connected (the block is kept).
+# Once connected, mark its Section cheap=True only if it takes well under a second.
 
 def table41_results_table() -> str | None:
     """Table 4.1 (multi-mode estimation): from beam_bringup.multi_mode_study."""
@@ -209,9 +212,9 @@ SECTIONS: dict[str, Section] = {
     'sweep-fd10': Section('control.md', fd10_sweep_table, cheap=False),
     'spillover-thesis-two-mode': Section('control.md', thesis_two_mode_spillover_table,
                                          cheap=True),
-    'table41-results': Section('estimation.md', table41_results_table, cheap=True),
-    'ch3-results': Section('estimation.md', ch3_results_table, cheap=True),
-    'plant-figures': Section('models.md', plant_figures_table, cheap=True),
+    'table41-results': Section('estimation.md', table41_results_table, cheap=False),
+    'ch3-results': Section('estimation.md', ch3_results_table, cheap=False),
+    'plant-figures': Section('models.md', plant_figures_table, cheap=False),
     'benchmarks': Section('benchmarks.md', benchmark_page_block, cheap=True),
 }
 

@@ -66,6 +66,12 @@ def test_generated_block_matches_what_the_generator_writes(name: str) -> None:
         f'python scripts/generate_docs.py --only {name}')
 
 
+@pytest.mark.parametrize('name', list(GENERATOR.SECTIONS))
+def test_every_block_has_its_markers_once(name: str) -> None:
+    page = ROOT / 'docs' / GENERATOR.SECTIONS[name].page
+    GENERATOR.block(page.read_text(), name)  # raises unless each marker is there once
+
+
 def test_every_parameter_of_every_node_is_in_the_parameter_page() -> None:
     text = (ROOT / 'docs' / 'parameters.md').read_text()
     from beam_control import controller_node, excitation_node
