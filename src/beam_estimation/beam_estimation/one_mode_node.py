@@ -5,7 +5,7 @@ displacement, differentiated by the Levant differentiator, and fed with the inpu
 adaptive law Theta_hat' = -Gamma W. That is the opposite sign to the one (3.9) prints: with
 the printed +Gamma W the parameter error grows whenever M is positive definite, and the
 Lyapunov argument of (3.11) only holds for the minus sign. Publishes the modal states,
-Theta_hat with the excitation level, and omega, zeta and the known input gain b11.
+Theta_hat with the excitation level, and omega, zeta and the known input gain (see docs/deviations.md).
 
 Run: ``ros2 run beam_estimation one_mode_estimator`` or
 ``python -m beam_estimation.one_mode_node``.
