@@ -4,8 +4,9 @@ The measured tip y is divided by ``tip_mode_shape`` (W1(L) = -2) to give the mod
 displacement, differentiated by the Levant differentiator, and fed with the input to the
 adaptive law Theta_hat' = -Gamma W. That is the opposite sign to the one (3.9) prints: with
 the printed +Gamma W the parameter error grows whenever M is positive definite, and the
-Lyapunov argument of (3.11) only holds for the minus sign. Publishes the modal states,
-Theta_hat with the excitation level, and omega, zeta and the known input gain (see docs/deviations.md).
+Lyapunov argument of (3.11) only holds for the minus sign (docs/deviations.md). Publishes
+the modal states, Theta_hat with the excitation level, and omega, zeta and the known input
+gain.
 
 Run: ``ros2 run beam_estimation one_mode_estimator`` or
 ``python -m beam_estimation.one_mode_node``.
