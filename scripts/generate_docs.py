@@ -102,23 +102,23 @@ def thesis_two_mode_spillover_table() -> str:
     return study.thesis_two_mode_table(study.SPILLOVER_GAINS[:3], study.THESIS_MODE2_DAMPING)
 
 
-# Hooks the lead connects once the study modules of the other branches are merged. Each
-# returns the Markdown of its block, or None while it is not connected (the block is kept).
-# Once connected, mark its Section cheap=True only if it takes well under a second.
-
-def table41_results_table() -> str | None:
-    """Table 4.1 (multi-mode estimation): from beam_bringup.multi_mode_study."""
-    return None
+def table41_results_table() -> str:
+    """Table 4.1 (multi-mode estimation) at 10 kHz and 800 Hz: beam_bringup.multi_mode_study."""
+    from beam_bringup import multi_mode_study as study
+    return '\n\n'.join(study.table_4_1_markdown(study.table_4_1(rate))
+                       for rate in study.RATES_HZ)
 
 
-def ch3_results_table() -> str | None:
-    """Ch. 3 (one-mode estimation, Levant, unknown dynamics): from beam_bringup.one_mode_study."""
-    return None
+def ch3_results_table() -> str:
+    """Ch. 3 releases and the Section 5.5 comparison: beam_bringup.one_mode_study."""
+    from beam_bringup import one_mode_study
+    return '```text\n' + one_mode_study.report() + '\n```'
 
 
-def plant_figures_table() -> str | None:
-    """The beam models' checks (frequencies, convergence, reduction): from plant_study."""
-    return None
+def plant_figures_table() -> str:
+    """The beam models' checks (frequencies, convergence, reduction): plant_study."""
+    from beam_bringup import plant_study
+    return plant_study.markdown_table(plant_study.figure_rows())
 
 
 # -- the benchmark page ------------------------------------------------------------------

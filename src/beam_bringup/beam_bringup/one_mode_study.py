@@ -453,3 +453,28 @@ def format_comparison_table(name: str) -> str:
     for label, values in comparison_table(name).items():
         lines.append(f'{label:<18}' + ''.join(f' {v:13.4f}' for v in values))
     return '\n'.join(lines)
+
+
+def report() -> str:
+    """The Ch. 3 release tables and the Section 5.5 comparison, as the docs show them."""
+    blocks = [format_estimate_table(f'Ch. 3 plant released, {rate:g} Hz',
+                                    ch3_release_table(rate), CH3_DAMPING_PER_S,
+                                    CH3_STIFFNESS_PER_S2)
+              for rate in (10000.0, 800.0)]
+    _, theta1, theta2, _ = fd_truth()
+    blocks.append(format_estimate_table('FD K = 10 beam released (truth: its own mode 1)',
+                                        fd10_release_table(), theta1, theta2))
+    for name in RATES:
+        blocks.append(f'Unknown dynamics Fw - Fw_hat at {name} [m/s^2, ms]\n'
+                      + format_comparison_table(name))
+    return '\n\n'.join(blocks)
+
+
+def main() -> int:
+    """Print :func:`report`."""
+    print(report())
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
