@@ -20,7 +20,7 @@ unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: setup test test-all lint demo bench colcon clean
+.PHONY: setup test test-all lint demo bench docs colcon clean
 
 setup: $(STAMP)
 
@@ -52,8 +52,12 @@ $(STAMP): requirements.txt $(PACKAGE_FILES)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PACKAGES),-e src/$(p))
 	@touch $@
 
+# ruff, then mypy: every package at its default level (pyproject.toml), then beam_msgs_py
+# with --strict (in a cache of its own, so neither run invalidates the other's).
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+	$(VENV)/bin/mypy --strict --cache-dir .mypy_cache/strict -p beam_msgs_py
 
 # pytest exits 5 when it collects nothing, which fails the target like any error.
 test: lint
@@ -72,13 +76,25 @@ demo: $(STAMP)
 	$(PY) -m beam_bringup.run submerged_usde
 	$(PY) -m beam_bringup.closed_loop_study --output bags/closed_loop_study
 
+# Every bench/bench_*.py; what they print is also saved to docs/bench-output.txt, which
+# `make docs` turns into the benchmark page.
+BENCH_OUTPUT := docs/bench-output.txt
+
 bench: $(STAMP)
+	@mkdir -p $(dir $(BENCH_OUTPUT))
 	@shopt -s nullglob; scripts=(bench/bench_*.py); \
 	if [ $${#scripts[@]} -eq 0 ]; then echo 'No bench/bench_*.py scripts.'; exit 0; fi; \
 	for script in "$${scripts[@]}"; do \
 	    echo "== $$script"; \
 	    $(PY) "$$script"; \
-	done
+	done 2>&1 | tee $(BENCH_OUTPUT).partial
+	@mv $(BENCH_OUTPUT).partial $(BENCH_OUTPUT)
+	@echo "saved to $(BENCH_OUTPUT)"
+
+# The generated parts of README.md and docs/ (tables from the code and from what the
+# commands print, e.g. docs/bench-output.txt).
+docs: $(STAMP)
+	$(PY) scripts/generate_docs.py
 
 colcon: $(STAMP)
 	$(VENV)/bin/colcon --log-base log build --symlink-install --base-paths src \

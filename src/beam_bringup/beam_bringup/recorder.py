@@ -11,6 +11,7 @@ Run: ``ros2 run beam_bringup record --ros-args -p output:=bags/run1`` or
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 import sys
 import threading
@@ -96,8 +97,7 @@ class RecorderNode(Node):
             if contract is contracts.CLOCK:
                 contract.create_subscription(self, self._on_clock, raw=True)
             else:
-                contract.create_subscription(
-                    self, lambda data, topic=contract.name: self._on_raw(topic, data), raw=True)
+                contract.create_subscription(self, partial(self._on_raw, contract.name), raw=True)
         self.get_logger().info(f'recording {len(self.writer.counts)} topics to {out}')
 
     def _now_ns(self) -> int:
@@ -125,7 +125,7 @@ class RecorderNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run beam_bringup record``."""
-    rclpy.init(args=args)
+    rclpy.init(args=None if args is None else list(args))
     try:
         node = RecorderNode()
     except (FileExistsError, KeyError) as error:

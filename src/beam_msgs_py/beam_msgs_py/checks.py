@@ -6,9 +6,10 @@ setting and the value it got.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 import math
 import numbers
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,7 +52,7 @@ def integer_in_range(name: str, value: object, low: int, high: int) -> int:
 def finite_tuple(name: str, value: object, size: int | None = None) -> tuple[float, ...]:
     """``value`` as a tuple of finite floats, of ``size`` entries when given."""
     try:
-        items = tuple(value)  # type: ignore[arg-type]
+        items = tuple(cast(Iterable[object], value))
     except TypeError:
         raise ValueError(f'{name} must be a sequence of numbers, got {value!r}') from None
     if size is not None and len(items) != size:

@@ -10,7 +10,7 @@ zeta [-] and ``effort`` for b_bar [m/(s^2 V)], one entry per mode.
 A reply (a command, an estimate) carries the stamp of the measurement it answers, so that a
 recording aligns sample-exactly and the plant's lockstep can match command to sample.
 
-Run ``python -m beam_msgs_py.contracts`` to print the README topic table.
+Run ``python -m beam_msgs_py.contracts`` to print the topic table (docs/topics.md).
 """
 
 from __future__ import annotations
@@ -29,12 +29,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from beam_msgs_py.checks import one_of
+
 NANOSECONDS_PER_SECOND = 1_000_000_000
 
-#: Sampled streams: reliable and deep, because lockstep and recording must not drop samples
-#: (a depth of 10 drops under bursts, see perf-notes.md). 5000 samples let a slow consumer
-#: (an estimator running several laws, the recorder) fall 6 s behind at 800 Hz and catch up
-#: without a loss; the runner waits for the graph to go quiet before it stops the nodes.
+#: Sampled streams: reliable and deep, because lockstep and recording must not drop samples;
+#: a reliable history of only 10 loses messages whenever a burst outruns the reader. 5000
+#: samples let a slow consumer (an estimator running several laws, the recorder) fall 6 s
+#: behind at 800 Hz and catch up without a loss; the runner waits for the graph to go quiet
+#: before it stops the nodes.
 SAMPLE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=5000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -71,7 +74,7 @@ class Channel:
     unit : str
         SI unit ('m', 'V', '1', 'rad/s', ...).
     meaning : str
-        What it is, for the README table.
+        What it is, for the topic table.
     """
 
     name: str
@@ -96,9 +99,6 @@ class TopicContract:
     channels : tuple of Channel, or None
         Fixed channel layout in ``position``; None where the layout depends on the model
         (the names in each message then say what each value is).
-    status : str
-        'active' for topics the graph publishes now; 'planned' for the contracts of later
-        nodes (estimators, controllers), defined here so that their names are fixed.
     """
 
     name: str
@@ -107,7 +107,6 @@ class TopicContract:
     qos_name: str
     description: str
     channels: tuple[Channel, ...] | None = None
-    status: str = 'active'
 
     @property
     def type_name(self) -> str:
@@ -158,9 +157,7 @@ class TopicContract:
         """The contract's QoS, its KEEP_LAST depth replaced by ``depth`` > 0
         (:func:`qos_with_depth`); ``reliability = 'best_effort'``: for a reader that must
         never hold a reliable writer back (:func:`best_effort`)."""
-        if reliability not in ('reliable', 'best_effort'):
-            raise ValueError(f"reliability must be 'reliable' or 'best_effort', got "
-                             f'{reliability!r}')
+        one_of('reliability', reliability, ('reliable', 'best_effort'))
         profile = qos_with_depth(self.qos, depth)
         return best_effort(profile) if reliability == 'best_effort' else profile
 
@@ -186,7 +183,7 @@ class TopicContract:
             names = self.channel_names
         return JointStateWriter(self.name, tuple(names))
 
-    def decode(self, msg: object) -> tuple[int, NDArray[np.float64]]:
+    def decode(self, msg: Any) -> tuple[int, NDArray[np.float64]]:
         """Return (stamp [ns], values) of a JointState of this topic.
 
         Works on rclpy messages and on rosbags-deserialised ones alike.
@@ -198,20 +195,19 @@ class TopicContract:
         NonFiniteSampleError
             A value is NaN or Inf.
         """
-        stamp = msg.header.stamp  # type: ignore[attr-defined]
-        stamp_ns = int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)
-        position = msg.position  # type: ignore[attr-defined]
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        position = msg.position
         if isinstance(position, array.array):
             values = np.frombuffer(position, dtype=np.float64)
         else:
-            values = np.asarray(position, dtype=float)
+            values = np.asarray(position, dtype=np.float64)
         if self.channels is not None:
-            names = msg.name  # type: ignore[attr-defined]
+            names = msg.name
             if len(names) != len(self.channels) or tuple(names) != self.channel_names:
                 raise ContractViolation(
                     f'{self.name}: channels {tuple(names)} do not match {self.channel_names}')
         if values.size and not np.isfinite(values).all():
-            bad = [n for n, v in zip(msg.name, values) if not math.isfinite(v)]  # type: ignore
+            bad = [n for n, v in zip(msg.name, values) if not math.isfinite(v)]
             raise NonFiniteSampleError(
                 f'{self.name} sample at t = {stamp_ns * 1e-9:.6f} s has non-finite '
                 f'channel(s) {bad}: {values.tolist()}')
@@ -238,8 +234,8 @@ class JointStateWriter:
         self.msg.name = list(names)
 
     def __call__(self, stamp_ns: int, values: Sequence[float] | NDArray[np.float64],
-                 velocity: Sequence[float] | None = None,
-                 effort: Sequence[float] | None = None) -> JointState:
+                 velocity: Sequence[float] | NDArray[np.float64] | None = None,
+                 effort: Sequence[float] | NDArray[np.float64] | None = None) -> JointState:
         """The message for sample ``stamp_ns`` [ns] with ``values`` in ``position``."""
         data = array.array('d', values.tolist() if isinstance(values, np.ndarray) else values)
         if len(data) != len(self.names):
@@ -267,9 +263,9 @@ def stamp_from_ns(stamp_ns: int) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
-def stamp_to_ns(stamp: object) -> int:
+def stamp_to_ns(stamp: Any) -> int:
     """Integer nanoseconds of a builtin_interfaces/Time (rclpy or rosbags)."""
-    return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)  # type: ignore
+    return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)
 
 
 #: Writer-side depth for per-sample topics in real-time runs (:func:`qos_with_depth`).
@@ -338,13 +334,12 @@ def modal_message(
     return msg
 
 
-def decode_modal(msg: object) -> tuple[int, NDArray[np.float64], NDArray[np.float64],
-                                      NDArray[np.float64]]:
-    """(stamp [ns], omega [rad/s], zeta [-], b_bar) of a modal-parameter JointState."""
-    return (stamp_to_ns(msg.header.stamp),  # type: ignore[attr-defined]
-            np.asarray(msg.position, dtype=float),  # type: ignore[attr-defined]
-            np.asarray(msg.velocity, dtype=float),  # type: ignore[attr-defined]
-            np.asarray(msg.effort, dtype=float))  # type: ignore[attr-defined]
+def decode_modal(msg: Any) -> tuple[int, NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]]:
+    """(stamp [ns], omega [rad/s], zeta [-], b_bar) of a modal-parameter JointState (rclpy
+    or rosbags)."""
+    return (stamp_to_ns(msg.header.stamp), np.asarray(msg.position, dtype=np.float64),
+            np.asarray(msg.velocity, dtype=np.float64), np.asarray(msg.effort, dtype=np.float64))
 
 
 def diagnostics_message(
@@ -557,10 +552,10 @@ def topic(name: str) -> TopicContract:
 
 
 def markdown_table() -> str:
-    """The README topic table, generated from :data:`TOPICS`."""
+    """The topic table of the docs (docs/topics.md), generated from :data:`TOPICS`."""
     lines = [
-        '| topic | type | QoS | status | content |',
-        '|---|---|---|---|---|',
+        '| topic | type | QoS | content |',
+        '|---|---|---|---|',
     ]
     for contract in TOPICS:
         content = contract.description
@@ -570,7 +565,7 @@ def markdown_table() -> str:
             content = f'{content}. Channels: {chans}'
         lines.append(
             f'| `{contract.name}` | `{contract.type_name}` | `{contract.qos_name}` | '
-            f'{contract.status} | {content} |')
+            f'{content} |')
     return '\n'.join(lines)
 
 

@@ -22,10 +22,12 @@ from typing import Any
 
 try:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-    from rclpy.logging import LoggingSeverity
+    from rclpy.impl.logging_severity import LoggingSeverity
     _RCUTILS_LOG = _rclpy.rclpy_logging_rcutils_log
 except (ImportError, AttributeError):      # pragma: no cover - other rclpy versions
     _RCUTILS_LOG = None
+
+from beam_msgs_py.checks import nonnegative_number
 
 
 class LogThrottle:
@@ -41,7 +43,7 @@ class LogThrottle:
 
     def __init__(self, logger: Any, period_s: float = 1.0) -> None:
         self.logger = logger
-        self.period_s = float(period_s)
+        self.period_s = nonnegative_number('period_s', period_s)
         self._last: dict[str, float] = {}
         self.skipped: dict[str, int] = {}
         self._direct = (_RCUTILS_LOG is not None and hasattr(logger, 'is_enabled_for')

@@ -12,6 +12,7 @@ from typing import Any, Callable, Sequence
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.utilities import ok, try_shutdown
 
 from beam_msgs_py.static_executor import spin_with_parameter
 
@@ -29,7 +30,7 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     the process exit code. ``spin`` defaults to
     :func:`beam_msgs_py.static_executor.spin_with_parameter` for a node with an ``executor``
     parameter, else ``rclpy.spin``."""
-    rclpy.init(args=args)
+    rclpy.init(args=None if args is None else list(args))
     node = None
     try:
         try:
@@ -43,7 +44,7 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as error:  # noqa: BLE001 - only a race with shutdown is forgiven
-        if rclpy.ok():
+        if ok():
             raise
         # SIGINT shut the context down while a callback was running: a clean stop.
         sys.stderr.write(f'{name}: stopped during a callback ({type(error).__name__}: '
@@ -51,5 +52,5 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0

@@ -1,4 +1,4 @@
-"""Parameter descriptors with units and ranges, shared by every node, and their README table.
+"""Parameter descriptors with units and ranges, shared by every node, and their docs table.
 
 Each node keeps a ``PARAMETERS`` mapping ``name -> (default, ParameterDescriptor)``, declares
 it in ``__init__`` and documents it with :func:`markdown_parameter_table`.
@@ -35,7 +35,7 @@ def text_descriptor(description: str, read_only: bool = False) -> ParameterDescr
 
 
 def markdown_parameter_table(parameters: ParameterSpecs) -> str:
-    """The README table of a node's parameters."""
+    """The table of a node's parameters, for the docs (docs/parameters.md)."""
     lines = ['| parameter | default | range | runtime | meaning |', '|---|---|---|---|---|']
     for name, (default, descriptor) in parameters.items():
         span = ''

@@ -81,7 +81,11 @@ class LayoutError(RuntimeError):
     """The serialised message does not have the layout the writer relies on."""
 
 
-def _checked_columns(topic: str, counts: Sequence[int], columns: Sequence[Sequence[int]],
+#: Indices into a row, one sequence (or integer array) per field: position, velocity, effort.
+Columns = Sequence[Sequence[int] | NDArray[np.intp]]
+
+
+def _checked_columns(topic: str, counts: Sequence[int], columns: Columns,
                      row_length: int) -> list[list[int]]:
     """The columns of a taker as lists of ints: one per field, of the field's length, each
     index within rows of ``row_length`` values."""
@@ -218,7 +222,7 @@ class SerializedJointStateWriter(_Layout):
         return self._pack(self._head, sec, nanosec, pieces[0], *fields[0], pieces[1],
                           *fields[1], pieces[2], *fields[2], pieces[3])
 
-    def taker(self, columns: Sequence[Sequence[int]], row_length: int
+    def taker(self, columns: Columns, row_length: int
               ) -> Callable[[int, list[float]], bytes]:
         """A function ``(stamp_ns, row) -> bytes`` for rows (lists of ``row_length`` floats):
         position, velocity, effort = ``row[columns[i]]`` (one index sequence per field, of
@@ -261,12 +265,12 @@ class MessageJointStateWriter:
         self.counts = (len(self.names), int(velocity_count), int(effort_count))
 
     def __call__(self, stamp_ns: int, values: Sequence[float] | NDArray[np.float64],
-                 velocity: Sequence[float] | None = None,
-                 effort: Sequence[float] | None = None) -> JointState:
+                 velocity: Sequence[float] | NDArray[np.float64] | None = None,
+                 effort: Sequence[float] | NDArray[np.float64] | None = None) -> JointState:
         """The message of sample ``stamp_ns`` [ns] (see :class:`JointStateWriter`)."""
         return self._write(stamp_ns, values, velocity=velocity, effort=effort)
 
-    def taker(self, columns: Sequence[Sequence[int]], row_length: int
+    def taker(self, columns: Columns, row_length: int
               ) -> Callable[[int, list[float]], JointState]:
         """As :meth:`SerializedJointStateWriter.taker`."""
         picked = [np.array(index, dtype=np.intp) for index in _checked_columns(
@@ -313,9 +317,9 @@ def bytes_publisher(publisher: Any, writer: Any) -> Callable[[Any], None]:
     alive (a destroyed handle raises instead of publishing).
     """
     raw = getattr(getattr(publisher, 'handle', None), 'publish_raw', None)
-    if getattr(writer, 'returns_bytes', False) and callable(raw):
-        return raw
-    return publisher.publish
+    publish: Callable[[Any], None] = (
+        raw if getattr(writer, 'returns_bytes', False) and callable(raw) else publisher.publish)
+    return publish
 
 
 def _cdr_reading_format(frame_id: str, names: Sequence[str], counts: Sequence[int],
@@ -442,7 +446,7 @@ class TopicReader:
             return deserialize_message(msg, self.contract.msg_type)
         return msg
 
-    def decode(self, msg: Any) -> tuple[int, Sequence[float]]:
+    def decode(self, msg: Any) -> tuple[int, Sequence[float] | NDArray[np.float64]]:
         """(stamp_ns, values) of a message or its bytes; raises as ``contract.decode``."""
         if msg.__class__ is bytes:
             read = None if self._read is None else self._read(msg)

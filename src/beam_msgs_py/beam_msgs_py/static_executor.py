@@ -22,7 +22,6 @@ from __future__ import annotations
 from contextlib import ExitStack
 import gc
 import inspect
-import math
 import time
 from typing import Any
 import warnings
@@ -33,12 +32,14 @@ from rclpy.executors import (
     Executor,
     ExternalShutdownException,
     SingleThreadedExecutor,
+    TimeoutObject,
 )
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
 
+from beam_msgs_py.checks import nonnegative_number, one_of
 from beam_msgs_py.params import text_descriptor
 
 
@@ -84,7 +85,10 @@ class _Plan:
         for guard in (executor._guard, executor._sigint_gc):
             if guard is not None and self._hold(guard.handle):
                 self.guards[guard.handle.pointer] = guard
-        self.stack.enter_context(executor.context.handle)
+        context_handle = executor.context.handle
+        if context_handle is None:          # the context is destroyed: nothing to wait on
+            raise ExternalShutdownException()
+        self.stack.enter_context(context_handle)
         self.wait_set = _rclpy.WaitSet(
             count.num_subscriptions + len(self.subscriptions),
             count.num_guard_conditions + len(self.guards),
@@ -126,16 +130,15 @@ class StaticExecutor(Executor):
     _burst_limit = 1000
 
     def __init__(self, *, context: Context | None = None, wake_period_s: float = 0.0) -> None:
-        if not (math.isfinite(wake_period_s) and wake_period_s >= 0.0):
-            raise ValueError(f'wake_period_s must be finite and >= 0, got {wake_period_s!r}')
+        wake_period_s = nonnegative_number('wake_period_s', wake_period_s)
         super().__init__(context=context)
         self._plan: _Plan | None = None
-        self._wake_period_s = float(wake_period_s)
+        self._wake_period_s = wake_period_s
         self._next_wake = 0.0
 
     def __del__(self) -> None:
         if hasattr(self, '_sigint_gc'):     # not when __init__ refused its arguments
-            super().__del__()
+            super().__del__()  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
 
     def missing_internals(self) -> list[str]:
         """The rclpy internals this executor relies on (checked against rclpy 7.1.6, Jazzy)
@@ -206,8 +209,11 @@ class StaticExecutor(Executor):
             raise
 
     def spin_once_until_future_complete(self, future: Any,
-                                        timeout_sec: float | None = None) -> None:
+                                        timeout_sec: float | TimeoutObject | None = None
+                                        ) -> None:
         """As :meth:`spin_once` (``future`` is checked by the caller)."""
+        if isinstance(timeout_sec, TimeoutObject):
+            timeout_sec = float(timeout_sec.timeout)
         self.spin_once(timeout_sec)
 
     def spin_until_future_complete(self, future: Any, timeout_sec: float | None = None) -> None:
@@ -370,9 +376,7 @@ def executor_parameter() -> tuple[str, Any]:
 def check_executor_name(name: str, wake_period_s: float = 0.0) -> str:
     """``name`` if it is one of :data:`EXECUTOR_NAMES` (and, with a ``wake_period_s``, the
     StaticExecutor), else ValueError naming the parameter."""
-    if name not in EXECUTOR_NAMES:
-        raise ValueError(f"parameter 'executor': choose one of {list(EXECUTOR_NAMES)}, "
-                         f'got {name!r}')
+    one_of("parameter 'executor'", name, EXECUTOR_NAMES)
     if wake_period_s and name != 'static':
         raise ValueError(f"parameter 'wake_period_s' needs executor 'static', not {name!r}")
     return name
