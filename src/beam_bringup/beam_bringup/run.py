@@ -15,13 +15,12 @@ the same on a full ROS 2 install. A scenario is a YAML file (see ``scenarios/``)
         module: beam_bringup.null_controller_node
         realtime_priority: 50   # optional: SCHED_FIFO priority 1..99 (real-time runs)
 
-Each process runs as ``python -m <module> --ros-args --params-file <file>``; one with a
-``realtime_priority`` runs under SCHED_FIFO at that priority, every thread of it (the
-middleware's too), when the system allows it (root or CAP_SYS_NICE; otherwise the runner
-says so and runs it at normal priority). The runner
-records every contract topic to ``bags/<name>-<time>/`` (MCAP), shows progress in sim time,
-sends SIGINT to the other processes when the primary exits, checks every exit code, and
-prints the run summary read back from the bag.
+Each process runs as ``python -m <module> --ros-args --params-file <file>``, under
+SCHED_FIFO at its ``realtime_priority`` where the system allows it (root or CAP_SYS_NICE;
+otherwise the runner says so and runs it at normal priority). The runner records every
+contract topic to ``bags/<name>-<time>/`` (MCAP), shows progress in sim time
+(:mod:`beam_bringup.progress`), sends SIGINT to the other processes when the primary exits,
+checks every exit code, and prints the run summary read back from the bag.
 
 Usage: ``python -m beam_bringup.run plant_demo [--set plant.nodes=50] [--no-record]``.
 """
@@ -48,6 +47,7 @@ import yaml
 
 from beam_bringup.analysis import format_summary, load_run, summarise_run
 from beam_bringup.plots import plot_estimates, plot_run
+from beam_bringup.progress import progress as show_progress
 from beam_bringup.recorder import RecorderNode
 
 RECORDER_WAKE_S = 0.01
@@ -316,21 +316,22 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
                 cmd, env=env, stdout=out, stderr=subprocess.STDOUT if quiet else None,
                 stdin=subprocess.DEVNULL,
                 preexec_fn=realtime_scheduling(priorities[proc_name]) if fifo else None)
-        last_report = 0.0
-        while procs[primary].poll() is None:
-            now = time.monotonic() - started
-            if now > float(scenario['timeout_s']):
-                timed_out = True
-                break
-            if any(p.poll() is not None for n, p in procs.items() if n != primary):
-                break
-            if progress and recorder is not None and now - last_report >= 1.0:
-                last_report = now
-                sim = recorder.sim_time_s()
-                total = f' / {float(duration):g}' if duration else ''
-                shown = 'waiting for the first sample' if sim is None else f'{sim:.2f}{total} s'
-                sys.stderr.write(f'[run {name}] wall {now:6.1f} s  sim {shown}\n')
-            time.sleep(0.05)
+        # Simulated time against the scenario's duration (a live bar on a terminal, a line
+        # every tenth or few seconds off it); wall time and the sim/wall rate come with it.
+        total = float(duration) if duration else None
+        with show_progress(total, f'[run {name}] sim time', unit='s',
+                           enabled=progress and recorder is not None) as bar:
+            while procs[primary].poll() is None:
+                now = time.monotonic() - started
+                if now > float(scenario['timeout_s']):
+                    timed_out = True
+                    break
+                if any(p.poll() is not None for n, p in procs.items() if n != primary):
+                    break
+                sim = recorder.sim_time_s() if recorder is not None else None
+                if sim is not None:
+                    bar.update_to(sim if total is None else min(sim, total))
+                time.sleep(0.05)
     finally:
         if recorder is not None and not timed_out:
             recorder.wait_quiet()
