@@ -79,3 +79,32 @@ def test_on_a_terminal_a_live_bar_and_disabled_writes_nothing() -> None:
         bar.update(100)
     assert silent.getvalue() == ''
     assert bar.done == 100
+
+
+def test_restart_counts_from_zero_with_a_new_description() -> None:
+    """The runner's bar waits for the first sample, then restarts on sim time."""
+    stream = io.StringIO()
+    with progress(4.0, 'waiting for the first sample', unit='s', stream=stream) as bar:
+        bar.restart('sim time')
+        for k in range(1, 41):
+            bar.update_to(0.1 * k)
+    lines = stream.getvalue().splitlines()
+    assert lines[0].startswith('waiting for the first sample:')
+    assert all(line.startswith('sim time:') for line in lines[1:])
+    assert 10 <= len(lines) <= 13
+    assert '4.00/4.00' in lines[-1]
+
+
+def test_a_stalled_run_still_writes_a_line_every_few_seconds(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """No progress for 20 s (the runner waiting for the graph): lines keep coming."""
+    now = [50.0]
+    monkeypatch.setattr(progress_module.time, 'monotonic', lambda: now[0])
+    stream = io.StringIO()
+    with progress(10.0, 'waiting', unit='s', stream=stream) as bar:
+        for _ in range(40):
+            now[0] += 0.5
+            bar.update_to(0.0)
+    lines = stream.getvalue().splitlines()
+    assert 1 + 20 // int(progress_module.LINE_INTERVAL_S) <= len(lines) <= 3 + 20 // int(
+        progress_module.LINE_INTERVAL_S)

@@ -112,13 +112,28 @@ class Progress:
         self.update_to(self.done + amount)
 
     def update_to(self, done: float) -> None:
-        """``done`` of the work is done so far (a count that only grows)."""
-        if done <= self.done:
+        """``done`` of the work is done so far (a count that only grows; calling it with no
+        progress keeps the elapsed time shown up to date while the work stalls)."""
+        if done > self.done:
+            self._bar.update(done - self.done)
+            self.done = done
+        elif self.terminal:
+            if time.monotonic() - self._last_line_s >= 1.0:
+                self._last_line_s = time.monotonic()
+                self._bar.refresh()
             return
-        self._bar.update(done - self.done)
-        self.done = done
         if self._lines is not None:
             self._line()
+
+    def restart(self, description: str | None = None) -> None:
+        """Count again from 0, with the clock started now: the rate and the time left then
+        leave out a wait before the work began (the runner waits for the graph)."""
+        self.done = 0
+        self._next_line_done = LINE_FRACTION * self.total if self.total else math.inf
+        self._last_line_s = time.monotonic()
+        if description is not None:
+            self._bar.set_description_str(description, refresh=False)
+        self._bar.reset(total=self.total)
 
     def set_description(self, description: str) -> None:
         """Change the text before the bar (shown at its next redraw)."""

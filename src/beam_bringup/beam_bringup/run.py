@@ -319,8 +319,9 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         # Simulated time against the scenario's duration (a live bar on a terminal, a line
         # every tenth or few seconds off it); wall time and the sim/wall rate come with it.
         total = float(duration) if duration else None
-        with show_progress(total, f'[run {name}] sim time', unit='s',
+        with show_progress(total, f'[run {name}] waiting for the first sample', unit='s',
                            enabled=progress and recorder is not None) as bar:
+            running = False
             while procs[primary].poll() is None:
                 now = time.monotonic() - started
                 if now > float(scenario['timeout_s']):
@@ -329,8 +330,11 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
                 if any(p.poll() is not None for n, p in procs.items() if n != primary):
                     break
                 sim = recorder.sim_time_s() if recorder is not None else None
-                if sim is not None:
-                    bar.update_to(sim if total is None else min(sim, total))
+                if sim is not None and not running:
+                    running = True
+                    bar.restart(f'[run {name}] sim time')
+                sim = sim or 0.0
+                bar.update_to(sim if total is None else min(sim, total))
                 time.sleep(0.05)
     finally:
         if recorder is not None and not timed_out:
