@@ -32,9 +32,16 @@ def ros_context() -> Iterator[object]:
         rclpy.try_shutdown(context=context)
 
 
-def spin_until(executor: object, condition: Callable[[], bool], timeout_s: float = 20.0,
-               step_s: float = 0.01) -> bool:
-    """Spin ``executor`` until ``condition()`` holds or ``timeout_s`` passes."""
+#: Default bound of :func:`spin_until` [s]: generous, because it only matters when a test
+#: is going to fail anyway, and a machine busy with other work can take seconds for
+#: discovery or a first callback that take milliseconds when it is idle.
+SPIN_TIMEOUT_S = 60.0
+
+
+def spin_until(executor: object, condition: Callable[[], bool],
+               timeout_s: float = SPIN_TIMEOUT_S, step_s: float = 0.01) -> bool:
+    """Spin ``executor`` until ``condition()`` holds (True) or ``timeout_s`` of wall time
+    passes (False)."""
     deadline = time.monotonic() + timeout_s
     while not condition():
         if time.monotonic() > deadline:

@@ -15,6 +15,7 @@ from helpers.workspace import (
     console_scripts,
     package_dirs,
     PACKAGES,
+    PROCESS_TIMEOUT_S,
     SRC_DIR,
 )
 import pytest
@@ -127,7 +128,7 @@ def test_colcon_environment_finds_the_packages(colcon_workspace: ColconWorkspace
         'print(share("beam_bringup")); print(beam_plant.__file__)\n')
     completed = subprocess.run(
         [sys.executable, '-c', script], env=env, capture_output=True, text=True, check=True,
-        timeout=60)
+        timeout=PROCESS_TIMEOUT_S)
     share_dir, module_file = completed.stdout.split()
     assert Path(share_dir) == colcon_workspace.install / 'beam_bringup' / 'share' / 'beam_bringup'
     # The symlink install imports the source tree through build/<pkg>.

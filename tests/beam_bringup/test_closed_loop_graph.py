@@ -9,6 +9,7 @@ the messages carry float64, so the processes change nothing.
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 import subprocess
 import sys
@@ -28,18 +29,35 @@ from beam_bringup.run import find_scenario, load_scenario
 
 pytestmark = pytest.mark.graph
 REPO = Path(__file__).resolve().parents[2]
+LOG = logging.getLogger(__name__)
+#: Wall-clock limit of a scenario run [s], passed to the runner, and the test's own bound on
+#: the runner process (the limit plus its shutdown and summary): far above the ~20-60 s a
+#: run takes, so that only a hang fails, not a machine busy with other work.
+RUN_TIMEOUT_S = 600.0
+PROCESS_TIMEOUT_S = RUN_TIMEOUT_S + 300.0
+
+
+def run_scenario(name: str, output: Path, overrides: list[str]
+                 ) -> subprocess.CompletedProcess[str]:
+    """``python -m beam_bringup.run <name>`` recording to ``output``, node logs to files."""
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', name, '--output', str(output), '--quiet',
+         '--timeout', str(RUN_TIMEOUT_S), *sum((['--set', o] for o in overrides), [])],
+        capture_output=True, text=True, timeout=PROCESS_TIMEOUT_S, cwd=REPO,
+        stdin=subprocess.DEVNULL)
+    LOG.info('%s', result.stdout[-2500:])
+    return result
 
 
 @pytest.mark.parametrize('law', ['usde', 'adaptive'])
 def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) -> None:
     out = tmp_path / f'cl-{law}'
     duration_s = 1.5
-    overrides = [f'plant.duration_s={duration_s}', f'controller.law={law}']
-    result = subprocess.run(
-        [sys.executable, '-m', 'beam_bringup.run', 'closed_loop_one_mode', '--output',
-         str(out), '--quiet', *sum((['--set', o] for o in overrides), [])],
-        capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
-    print(result.stdout[-2500:])
+    # The plant waits for every command however long a loaded machine makes it take (a
+    # lockstep timeout would hold the previous command and leave the offline loop).
+    overrides = [f'plant.duration_s={duration_s}', f'controller.law={law}',
+                 f'plant.lockstep_timeout_s={RUN_TIMEOUT_S}']
+    result = run_scenario('closed_loop_one_mode', out, overrides)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['exit_codes'] == {'plant': 0, 'controller': 0}
@@ -47,7 +65,7 @@ def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) 
 
     scenario = load_scenario(find_scenario('closed_loop_one_mode'), overrides)
     plant_params = dict(scenario['processes']['plant']['parameters'])
-    for key in ('mode', 'duration_s', 'min_measurement_subscribers'):
+    for key in ('mode', 'duration_s', 'min_measurement_subscribers', 'lockstep_timeout_s'):
         plant_params.pop(key, None)
     cfg = PlantConfig(**plant_params)
     values = {name: default for name, (default, _) in PARAMETERS.items()}
@@ -67,9 +85,9 @@ def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) 
     applied = np.searchsorted(stamps, truth.stamps_ns, side='right') - 1
     assert_allclose(stamps[applied], reference.stamp_ns, rtol=0, atol=0)
     difference = np.max(np.abs(truth.values[:, 0] - reference.tip_true_m))
-    print(f'{law}: recorded vs offline tip, max difference {difference:.3e} m over '
-          f'{samples} samples; settling {summary["control_settling_time_s"]:.3f} s, '
-          f'peak |u| {summary["control_peak_command_v"]:.2f} V')
+    LOG.info('%s: recorded vs offline tip, max difference %.3e m over %d samples; settling '
+             '%.3f s, peak |u| %.2f V', law, difference, samples,
+             summary['control_settling_time_s'], summary['control_peak_command_v'])
     assert_allclose(truth.values[:, 0], reference.tip_true_m, rtol=0, atol=1e-12)
     assert_allclose(values[applied], reference.command_v, rtol=0, atol=1e-12)
     limits = controller.settings.limits
@@ -90,23 +108,19 @@ def test_realtime_scenario_keeps_count_of_every_sample(tmp_path: Path) -> None:
     lost silently); no recorded command leaves the limits; the closed-loop figures come
     from the voltage the plant applied (a late command is recorded, not applied). How
     well it keeps time (misses, latency) is a benchmark figure
-    (bench/bench_closed_loop_realtime.py), printed here, not asserted - tests never fail on
+    (bench/bench_closed_loop_realtime.py), logged here, not asserted - tests never fail on
     wall-clock time; so is the settling time, which a loaded machine's misses change."""
     out = tmp_path / 'rt'
-    result = subprocess.run(
-        [sys.executable, '-m', 'beam_bringup.run', 'closed_loop_fd_realtime', '--output',
-         str(out), '--quiet', '--set', 'plant.duration_s=4.0'],
-        capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
-    print(result.stdout[-2500:])
+    result = run_scenario('closed_loop_fd_realtime', out, ['plant.duration_s=4.0'])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())
     misses = int(summary['plant_deadline_misses'])
-    print(f"deadline misses {misses} of {summary['plant_samples']}, late commands "
-          f"{summary['plant_late_commands']}, recorded {summary['measurement_samples']}, "
-          f"missing {summary['missing_samples']}, settling "
-          f"{summary.get('control_settling_time_s')} s (offline fd10 pd: 0.763 s), voltage "
-          f"from {summary.get('control_voltage_source')}, priorities "
-          f"{summary['realtime_priorities']}")
+    LOG.info('deadline misses %d of %s, late commands %s, recorded %s, missing %s, settling '
+             '%s s (offline fd10 pd: 0.763 s), voltage from %s, priorities %s', misses,
+             summary['plant_samples'], summary['plant_late_commands'],
+             summary['measurement_samples'], summary['missing_samples'],
+             summary.get('control_settling_time_s'), summary.get('control_voltage_source'),
+             summary['realtime_priorities'])
     assert summary['plant_mode'] == 'realtime'
     assert int(summary['plant_samples']) == 3201
     assert summary['measurement_samples'] + summary['missing_samples'] == 3201

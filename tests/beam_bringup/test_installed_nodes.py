@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 import subprocess
 import sys
 import time
 
 import pytest
+from rcl_interfaces.srv import GetParameters
 import yaml
 
 pytestmark = pytest.mark.graph
+LOG = logging.getLogger(__name__)
+#: Bound of every wait on a process [s]: generous, so that a machine busy with other work
+#: (imports and discovery taking ten times as long) does not fail a test; an idle machine
+#: never comes near it.
+GRAPH_TIMEOUT_S = 300.0
 
 # A run that ends by itself: no controller, so every sample times out quickly.
 SHORT_RUN = ['-p', 'model:=thesis_one_mode', '-p', 'startup_wait_s:=0.0', '-p',
@@ -18,8 +25,8 @@ SHORT_RUN = ['-p', 'model:=thesis_one_mode', '-p', 'startup_wait_s:=0.0', '-p',
 
 
 def run(cmd: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env,
-                          stdin=subprocess.DEVNULL)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=GRAPH_TIMEOUT_S,
+                          env=env, stdin=subprocess.DEVNULL)
 
 
 def test_plant_from_install_tree_with_params_file_and_remap(colcon_workspace: object,
@@ -32,7 +39,7 @@ def test_plant_from_install_tree_with_params_file_and_remap(colcon_workspace: ob
                   'startup_wait_s:=0.0', '-p', 'lockstep_timeout_s:=0.001', '-p',
                   'duration_s:=0.005', '-r', '__node:=installed_plant'],
                  env=colcon_workspace.environment())  # type: ignore[attr-defined]
-    print(result.stdout + result.stderr)
+    LOG.info('%s', result.stdout + result.stderr)
     assert result.returncode == 0
     assert '[installed_plant]' in result.stderr
     assert 'fd-6' in result.stderr and 'at 1000 Hz' in result.stderr
@@ -41,7 +48,7 @@ def test_plant_from_install_tree_with_params_file_and_remap(colcon_workspace: ob
 
 def test_plant_with_python_m(tmp_path: Path) -> None:
     result = run([sys.executable, '-m', 'beam_plant.plant_node', '--ros-args', *SHORT_RUN])
-    print(result.stderr)
+    LOG.info('%s', result.stderr)
     assert result.returncode == 0
     assert 'samples 9,' in result.stderr  # t = 0 .. 10 ms at 800 Hz
 
@@ -54,48 +61,55 @@ def test_plant_with_python_m(tmp_path: Path) -> None:
 ])
 def test_plant_refuses_bad_parameters_with_a_message(args: list[str], fragment: str) -> None:
     result = run([sys.executable, '-m', 'beam_plant.plant_node', '--ros-args', *args])
-    print(result.stderr.strip().splitlines()[-1])
+    LOG.info('%s', result.stderr.strip().splitlines()[-1])
     assert result.returncode == 2
     assert 'invalid configuration' in result.stderr and fragment in result.stderr
 
 
-def _graph_node_names() -> set[str]:
-    """Names of the nodes on this test's ROS domain, seen from a short-lived probe."""
+#: The node each executable starts.
+NODE_NAMES = {
+    'null_controller': 'null_controller', 'record': 'recorder',
+    'differentiator': 'differentiator', 'one_mode_estimator': 'one_mode_estimator',
+    'multi_mode_estimator': 'multi_mode_estimator',
+    'unknown_dynamics_estimator': 'unknown_dynamics_estimator', 'controller': 'controller',
+    'excitation': 'excitation',
+}
+
+
+def _wait_until_spinning(proc: subprocess.Popen[str], node_name: str,
+                         timeout_s: float = GRAPH_TIMEOUT_S) -> bool:
+    """True once node ``node_name`` answers a parameter request: the process has imported,
+    built its node and spins (a node only answers while its executor spins). False if the
+    process exits or ``timeout_s`` passes first.
+
+    Waiting for the answer instead of a fixed time, or for the name on the graph, keeps a
+    loaded machine from sending SIGINT while the process is still importing or building."""
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
         probe = rclpy.create_node('installed_nodes_probe', context=context)
-        time.sleep(0.3)
-        names = {f'{ns.rstrip("/")}/{n}' for n, ns in probe.get_node_names_and_namespaces()}
-        probe.destroy_node()
-        return names
-    finally:
-        rclpy.try_shutdown(context=context)
-
-
-def _wait_until_on_graph(proc: subprocess.Popen, known: set[str],
-                         timeout_s: float = 60.0) -> set[str]:
-    """The names of the nodes not in ``known`` once one is on the graph (the process has
-    imported, built its node and started spinning); empty if the process exits or
-    ``timeout_s`` passes.
-    Waiting for the graph instead of a fixed time keeps a loaded machine from sending
-    SIGINT while the interpreter is still importing."""
-    import rclpy
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        probe = rclpy.create_node('installed_nodes_probe', context=context)
+        client = probe.create_client(GetParameters, f'/{node_name}/get_parameters')
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and proc.poll() is None:
-            names = {f'{ns.rstrip("/")}/{n}' for n, ns in probe.get_node_names_and_namespaces()}
-            new = names - known - {'/installed_nodes_probe'}
-            if new:
-                probe.destroy_node()
-                return new
-            time.sleep(0.1)
-        probe.destroy_node()
-        return set()
+        try:
+            while time.monotonic() < deadline and proc.poll() is None:
+                if not client.wait_for_service(timeout_sec=0.5):
+                    continue
+                future = client.call_async(GetParameters.Request(names=['use_sim_time']))
+                while (time.monotonic() < deadline and proc.poll() is None
+                       and not future.done()):
+                    executor.spin_once(timeout_sec=0.1)
+                if future.done() and future.result() is not None:
+                    LOG.info('%s answered after %.1f s', node_name,
+                             timeout_s - (deadline - time.monotonic()))
+                    return True
+            return False
+        finally:
+            executor.shutdown()
+            probe.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
 
@@ -109,23 +123,19 @@ def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: obj
                    ('beam_estimation', 'multi_mode_estimator'),
                    ('beam_estimation', 'unknown_dynamics_estimator'),
                    ('beam_control', 'controller'), ('beam_control', 'excitation'))
-    known = _graph_node_names()
     for package, name in executables:
         exe = colcon_workspace.executable(package, name)  # type: ignore[attr-defined]
         args = ['--ros-args', '-p', f'output:={tmp_path / "bag"}'] if name == 'record' else []
         proc = subprocess.Popen([str(exe), *args], env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
         try:
-            joined = _wait_until_on_graph(proc, known)
-            assert joined, f'{name} never joined the graph'
-            known |= joined  # a stopped node may linger in discovery for a while
-            with pytest.raises(subprocess.TimeoutExpired):
-                proc.wait(timeout=0.5)  # still running: it started and spins
+            assert _wait_until_spinning(proc, NODE_NAMES[name]), f'{name} never spun'
+            assert proc.poll() is None      # still running: it started and spins
         finally:
             proc.send_signal(2)
-            code = proc.wait(timeout=20.0)
+            code = proc.wait(timeout=GRAPH_TIMEOUT_S)
         output = proc.stdout.read()  # type: ignore[union-attr]
-        print(name, code, output[-400:])
+        LOG.info('%s exited %s: %s', name, code, output[-400:])
         assert code == 0, output
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
 
@@ -141,6 +151,6 @@ def test_other_nodes_start_from_install_and_stop_on_sigint(colcon_workspace: obj
 def test_estimators_refuse_bad_parameters(module: str, args: list[str], fragment: str) -> None:
     result = run([sys.executable, '-m', module, '--ros-args', '-p', 'sample_rate_hz:=800.0',
                   *args])
-    print(result.stderr.strip().splitlines()[-1])
+    LOG.info('%s', result.stderr.strip().splitlines()[-1])
     assert result.returncode == 2
     assert 'invalid configuration' in result.stderr and fragment in result.stderr

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import time
-from typing import Callable
 
+from conftest import SPIN_TIMEOUT_S, spin_until
 import pytest
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import ExternalShutdownException
@@ -12,16 +12,6 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from beam_msgs_py.static_executor import StaticExecutor
-
-
-def spin_until(executor: StaticExecutor, condition: Callable[[], bool],
-               timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.01)
-    return True
 
 
 def test_subscription_timer_and_late_entities(ros_context: object) -> None:
@@ -71,7 +61,7 @@ def test_services_clients_and_coroutines(ros_context: object) -> None:
     try:
         assert spin_until(executor, client.service_is_ready)
         future = client.call_async(GetParameters.Request(names=['gain']))
-        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        executor.spin_until_future_complete(future, timeout_sec=SPIN_TIMEOUT_S)
         assert future.done()
         assert future.result().values[0].double_value == 3.5
         assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1)
@@ -120,11 +110,11 @@ def test_wake_period_takes_a_burst_in_one_wake_up(ros_context: object) -> None:
         for k in range(40):
             publisher.publish(Float64(data=float(k)))
         started = time.monotonic()
-        while len(received) < 40 and time.monotonic() - started < 10.0:
+        while len(received) < 40 and time.monotonic() - started < SPIN_TIMEOUT_S:
             executor.spin_once(timeout_sec=1.0)
         waited = time.monotonic() - started
         assert received == [float(k) for k in range(40)]
-        assert waited >= 0.04                           # it let the period pass first
+        assert waited >= 0.04       # it let the period pass first (a lower bound: any load)
         executor.spin_once(timeout_sec=0.0)
     finally:
         executor.shutdown()
@@ -165,8 +155,8 @@ def test_a_failed_take_during_shutdown_is_a_shutdown() -> None:
         executor._raise_if_shutting_down(grace_s=0.05)      # still running: returns
         assert time.monotonic() - started >= 0.04
         threading.Timer(0.02, lambda: rclpy.shutdown(context=context)).start()
-        with pytest.raises(ExternalShutdownException):
-            executor._raise_if_shutting_down(grace_s=5.0)
+        with pytest.raises(ExternalShutdownException):     # returns when the timer fires
+            executor._raise_if_shutting_down(grace_s=SPIN_TIMEOUT_S)
     finally:
         executor.shutdown()
         rclpy.try_shutdown(context=context)

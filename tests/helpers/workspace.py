@@ -16,6 +16,11 @@ import sys
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SRC_DIR = REPO_ROOT / 'src'
+#: Bound of a subprocess of the packaging tests [s], and of a colcon build (several times
+#: it): generous, so that only a hang fails, not a machine busy with other work.
+PROCESS_TIMEOUT_S = 300.0
+BUILD_TIMEOUT_S = 900.0
+
 PACKAGES = (
     'beam_msgs_py',
     'beam_plant',
@@ -81,13 +86,13 @@ class ColconWorkspace:
         env = dict(os.environ if base is None else base)
         completed = subprocess.run(
             ['bash', '-c', 'source "$0/setup.bash" && env -0', str(self.install)],
-            env=env, capture_output=True, check=True, timeout=60)
+            env=env, capture_output=True, check=True, timeout=PROCESS_TIMEOUT_S)
         pairs = (item.split('=', 1) for item in completed.stdout.decode().split('\0') if item)
         return {key: value for key, value in pairs}
 
 
 def build_workspace(base: Path, *, symlink_install: bool = True,
-                    timeout_s: float = 300.0) -> ColconWorkspace:
+                    timeout_s: float = BUILD_TIMEOUT_S) -> ColconWorkspace:
     """Run ``colcon build`` on src/ with build, install and log folders under ``base``.
 
     Runs from the repository root, so colcon reads its colcon.meta. Raises

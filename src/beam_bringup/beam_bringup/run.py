@@ -39,6 +39,7 @@ import threading
 import time
 from typing import Any, Sequence
 
+from beam_msgs_py.checks import integer_in_range
 from beam_msgs_py.static_executor import StaticExecutor
 import rclpy
 from rclpy.context import Context
@@ -52,6 +53,13 @@ from beam_bringup.recorder import RecorderNode
 
 RECORDER_WAKE_S = 0.01
 """How often the runner's recorder wakes to take what came [s]."""
+
+GRAPH_WAIT_S = 180.0
+"""Longest wait for the other nodes to be up and matched before the plant starts [s]: a few
+seconds on an idle machine, many times that on a loaded one (imports, discovery)."""
+
+STOP_GRACE_S = 30.0
+"""Time a process gets to exit after SIGINT before it is terminated [s]."""
 
 SOURCE_SCENARIOS = Path(__file__).resolve().parent.parent / 'scenarios'
 
@@ -97,16 +105,11 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
         if not isinstance(proc, dict) or 'module' not in proc:
             raise ValueError(f'{path}: process {name!r} needs a "module"')
         proc.setdefault('parameters', {})
-        priority = proc.setdefault('realtime_priority', 0)
-        if isinstance(priority, bool) or not isinstance(priority, int) or not (
-                0 <= priority <= 99):
-            raise ValueError(f'{path}: process {name!r}: realtime_priority must be an integer '
-                             f'0..99 (0 = normal scheduling), got {priority!r}')
-    recorder_priority = scenario.setdefault('recorder_realtime_priority', 0)
-    if isinstance(recorder_priority, bool) or not isinstance(recorder_priority, int) or not (
-            0 <= recorder_priority <= 99):
-        raise ValueError(f'{path}: recorder_realtime_priority must be an integer 0..99 (0 = '
-                         f'normal scheduling), got {recorder_priority!r}')
+        # SCHED_FIFO priority; 0 = normal scheduling
+        integer_in_range(f'{path}: process {name!r}: realtime_priority',
+                         proc.setdefault('realtime_priority', 0), 0, 99)
+    integer_in_range(f'{path}: recorder_realtime_priority',
+                     scenario.setdefault('recorder_realtime_priority', 0), 0, 99)
     primary = scenario.get('primary')
     if primary not in scenario['processes']:
         raise ValueError(f'{path}: "primary" must name one of {list(scenario["processes"])}')
@@ -196,7 +199,8 @@ class RunRecorder:
         while not self._stop.is_set() and self.context.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def wait_for_graph(self, nodes: int, limit_s: float = 60.0, stable_s: float = 0.3) -> bool:
+    def wait_for_graph(self, nodes: int, limit_s: float = GRAPH_WAIT_S,
+                       stable_s: float = 0.3) -> bool:
         """Block until ``nodes`` other nodes are up and every publisher of a recorded topic
         is matched by the recorder, steadily for ``stable_s``; False after ``limit_s``."""
         node = self.node
@@ -247,7 +251,7 @@ class RunRecorder:
         rclpy.try_shutdown(context=self.context)
 
 
-def stop_process(proc: subprocess.Popen[bytes], grace_s: float = 10.0) -> int:
+def stop_process(proc: subprocess.Popen[bytes], grace_s: float = STOP_GRACE_S) -> int:
     """SIGINT, then SIGTERM, then SIGKILL; returns the exit code."""
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
@@ -274,6 +278,9 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         # for all of them, so no node misses the start of the run.
         listeners = len(scenario['processes']) - 1 + (1 if record else 0)
         primary_spec['parameters'].setdefault('min_measurement_subscribers', max(1, listeners))
+        # It starts once they are matched; on a loaded machine its own discovery of them
+        # can take longer than the plant's default wait, after which it would run open loop.
+        primary_spec['parameters'].setdefault('startup_wait_s', GRAPH_WAIT_S)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     priorities = {n: int(p.get('realtime_priority', 0))
                   for n, p in scenario['processes'].items()}
@@ -306,7 +313,9 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
             if proc_name == primary and recorder is not None:
                 # The primary (the plant) starts last, once the recorder has matched every
                 # publisher of the other nodes: no output of theirs is lost to discovery.
-                recorder.wait_for_graph(len(order) - 1, limit_s=60.0)
+                if not recorder.wait_for_graph(len(order) - 1):
+                    sys.stderr.write(f'[run {name}] not every node was up and matched after '
+                                     f'{GRAPH_WAIT_S:g} s; starting {primary} anyway\n')
             params = write_params_file(logs, proc_name, spec['parameters'])
             cmd = [sys.executable, '-m', spec['module'], '--ros-args', '--params-file',
                    str(params)]

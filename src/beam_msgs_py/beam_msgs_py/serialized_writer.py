@@ -1,30 +1,21 @@
 """Serialised JointState (and Clock) messages packed and read by one ``struct`` call each, for
 publishing and taking them at the sample rate.
 
-Publishing a ``sensor_msgs/JointState`` object costs rclpy a conversion to C and a
-serialisation on every call: 6-8 us for an estimator's outputs (most of it for the channel
-names, which never change), against under 2 us for publishing bytes that are already
-serialised (``Publisher.publish`` accepts ``bytes``). A :class:`SerializedJointStateWriter`
-serialises the message of one fixed layout (names and the lengths of position, velocity and
-effort) once, with the middleware's own serialiser, finds where the stamp and the values sit
-in those bytes (by the XCDR1 layout rules, checked against probe values), keeps only the data
-(the serialiser's buffer has slack after it, which a publisher does not send and rosbags
-refuses), and then packs each sample's stamp and values between the constant pieces of those
-bytes with one ``struct`` call (0.3 us for an estimator's 18 numbers; refilling a numpy copy
-of the buffer and taking its bytes cost 2.4 us).
-Subscribers receive exactly the message an object would give: the writer checks at
-construction that packing the probe values gives the middleware's bytes and that packing
-other values deserialises to the message an object gives, and :func:`joint_state_writer` falls
-back to the message object (:class:`beam_msgs_py.contracts.JointStateWriter`) if that does not
-hold. :meth:`SerializedJointStateWriter.taker` picks a message's numbers from a list of a
-node's outputs by one ``itemgetter``; :func:`bytes_publisher` hands the bytes to the
-publisher's middleware handle; :class:`ClockWriter` packs /clock.
+Publishing a JointState object costs rclpy a conversion to C and a serialisation per call
+(6-8 us for an estimator's outputs, mostly the channel names, which never change);
+``Publisher.publish`` also takes bytes that are already serialised (under 2 us). A
+:class:`SerializedJointStateWriter` serialises one fixed layout once with the middleware's
+own serialiser, locates the stamp and the values in those bytes (XCDR1 layout rules, checked
+against probe values) and packs each sample between the constant pieces (0.3 us for 18
+numbers). It checks at construction that its bytes are the middleware's and deserialise to
+the message an object gives; :func:`joint_state_writer` falls back to the message object
+(:class:`beam_msgs_py.contracts.JointStateWriter`) where they are not.
+:func:`bytes_publisher` hands the bytes to the publisher's middleware handle;
+:class:`ClockWriter` packs /clock.
 
-The other way, :class:`SerializedJointStateReader` reads the stamp and the values of the bytes
-a raw subscription delivers (about 1 us; rclpy's conversion to a message object costs about
-13 us for a measurement), and :class:`TopicReader` is a contract's ``decode`` on bytes: the
-contract's layout with finite values by the reader, anything else deserialised and decoded by
-the contract, with its errors.
+The other way, :class:`SerializedJointStateReader` reads stamp and values from the bytes of a
+raw subscription (about 1 us against 13 us for rclpy's conversion), and :class:`TopicReader`
+is a contract's ``decode`` on bytes, falling back to deserialising anything else.
 """
 
 from __future__ import annotations
