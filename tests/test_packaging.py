@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import configparser
-import importlib
 import os
 from pathlib import Path
 import subprocess
@@ -84,11 +83,20 @@ def test_setup_files(name: str) -> None:
 
 
 @pytest.mark.parametrize('name', PACKAGES)
-def test_package_imports_from_the_source_tree(name: str) -> None:
-    module = importlib.import_module(name)
-    assert module.__doc__ and module.__doc__.strip()
-    # An editable install: a stale copy in site-packages would hide source edits.
-    assert Path(module.__file__).resolve().is_relative_to(SRC_DIR / name)
+def test_package_imports_from_the_source_tree(name: str, tmp_path: Path) -> None:
+    """The venv's Python imports each package, with its docstring, from src/: an editable
+    install (a stale copy in site-packages would hide source edits). Asked of a fresh
+    interpreter, because in this one tests/ is on sys.path and its tests/<package> folders
+    stand in for the packages themselves as namespace packages."""
+    script = (f'import {name} as package\n'
+              'print(package.__file__)\n'
+              'print(bool(package.__doc__ and package.__doc__.strip()))\n')
+    completed = subprocess.run(
+        [sys.executable, '-c', script], cwd=tmp_path, capture_output=True, text=True,
+        check=True, timeout=PROCESS_TIMEOUT_S, stdin=subprocess.DEVNULL)
+    module_file, has_docstring = completed.stdout.split()
+    assert has_docstring == 'True'
+    assert Path(module_file).resolve().is_relative_to(SRC_DIR / name)
 
 
 def test_console_scripts_in_the_venv_use_the_venv_python() -> None:
