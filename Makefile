@@ -76,8 +76,8 @@ demo: $(STAMP)
 	$(PY) -m beam_bringup.run submerged_usde
 	$(PY) -m beam_bringup.closed_loop_study --output bags/closed_loop_study
 
-# Every bench/bench_*.py; what they print is also saved to docs/bench-output.txt, which
-# `make docs` turns into the benchmark page.
+# Every bench/bench_*.py; what they print is also saved to docs/bench-output.txt (only
+# when all of them succeed), which `make docs` turns into the benchmark page.
 BENCH_OUTPUT := docs/bench-output.txt
 
 bench: $(STAMP)
@@ -87,9 +87,9 @@ bench: $(STAMP)
 	for script in "$${scripts[@]}"; do \
 	    echo "== $$script"; \
 	    $(PY) "$$script"; \
-	done 2>&1 | tee $(BENCH_OUTPUT).partial
-	@mv $(BENCH_OUTPUT).partial $(BENCH_OUTPUT)
-	@echo "saved to $(BENCH_OUTPUT)"
+	done 2>&1 | tee $(BENCH_OUTPUT).partial; \
+	mv $(BENCH_OUTPUT).partial $(BENCH_OUTPUT); \
+	echo "saved to $(BENCH_OUTPUT)"
 
 # The generated parts of README.md and docs/ (tables from the code and from what the
 # commands print, e.g. docs/bench-output.txt).
