@@ -15,13 +15,12 @@ the same on a full ROS 2 install. A scenario is a YAML file (see ``scenarios/``)
         module: beam_bringup.null_controller_node
         realtime_priority: 50   # optional: SCHED_FIFO priority 1..99 (real-time runs)
 
-Each process runs as ``python -m <module> --ros-args --params-file <file>``; one with a
-``realtime_priority`` runs under SCHED_FIFO at that priority, every thread of it (the
-middleware's too), when the system allows it (root or CAP_SYS_NICE; otherwise the runner
-says so and runs it at normal priority). The runner
-records every contract topic to ``bags/<name>-<time>/`` (MCAP), shows progress in sim time,
-sends SIGINT to the other processes when the primary exits, checks every exit code, and
-prints the run summary read back from the bag.
+Each process runs as ``python -m <module> --ros-args --params-file <file>``, under
+SCHED_FIFO at its ``realtime_priority`` where the system allows it (root or CAP_SYS_NICE;
+otherwise the runner says so and runs it at normal priority). The runner records every
+contract topic to ``bags/<name>-<time>/`` (MCAP), shows progress in sim time
+(:mod:`beam_bringup.progress`), sends SIGINT to the other processes when the primary exits,
+checks every exit code, and prints the run summary read back from the bag.
 
 Usage: ``python -m beam_bringup.run plant_demo [--set plant.nodes=50] [--no-record]``.
 """
@@ -40,6 +39,7 @@ import threading
 import time
 from typing import Any, Sequence
 
+from beam_msgs_py.checks import integer_in_range
 from beam_msgs_py.static_executor import StaticExecutor
 import rclpy
 from rclpy.context import Context
@@ -48,10 +48,18 @@ import yaml
 
 from beam_bringup.analysis import format_summary, load_run, summarise_run
 from beam_bringup.plots import plot_estimates, plot_run
+from beam_bringup.progress import progress as show_progress
 from beam_bringup.recorder import RecorderNode
 
 RECORDER_WAKE_S = 0.01
 """How often the runner's recorder wakes to take what came [s]."""
+
+GRAPH_WAIT_S = 180.0
+"""Longest wait for the other nodes to be up and matched before the plant starts [s]: a few
+seconds on an idle machine, many times that on a loaded one (imports, discovery)."""
+
+STOP_GRACE_S = 30.0
+"""Time a process gets to exit after SIGINT before it is terminated [s]."""
 
 SOURCE_SCENARIOS = Path(__file__).resolve().parent.parent / 'scenarios'
 
@@ -97,16 +105,11 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
         if not isinstance(proc, dict) or 'module' not in proc:
             raise ValueError(f'{path}: process {name!r} needs a "module"')
         proc.setdefault('parameters', {})
-        priority = proc.setdefault('realtime_priority', 0)
-        if isinstance(priority, bool) or not isinstance(priority, int) or not (
-                0 <= priority <= 99):
-            raise ValueError(f'{path}: process {name!r}: realtime_priority must be an integer '
-                             f'0..99 (0 = normal scheduling), got {priority!r}')
-    recorder_priority = scenario.setdefault('recorder_realtime_priority', 0)
-    if isinstance(recorder_priority, bool) or not isinstance(recorder_priority, int) or not (
-            0 <= recorder_priority <= 99):
-        raise ValueError(f'{path}: recorder_realtime_priority must be an integer 0..99 (0 = '
-                         f'normal scheduling), got {recorder_priority!r}')
+        # SCHED_FIFO priority; 0 = normal scheduling
+        integer_in_range(f'{path}: process {name!r}: realtime_priority',
+                         proc.setdefault('realtime_priority', 0), 0, 99)
+    integer_in_range(f'{path}: recorder_realtime_priority',
+                     scenario.setdefault('recorder_realtime_priority', 0), 0, 99)
     primary = scenario.get('primary')
     if primary not in scenario['processes']:
         raise ValueError(f'{path}: "primary" must name one of {list(scenario["processes"])}')
@@ -196,7 +199,8 @@ class RunRecorder:
         while not self._stop.is_set() and self.context.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def wait_for_graph(self, nodes: int, limit_s: float = 60.0, stable_s: float = 0.3) -> bool:
+    def wait_for_graph(self, nodes: int, limit_s: float = GRAPH_WAIT_S,
+                       stable_s: float = 0.3) -> bool:
         """Block until ``nodes`` other nodes are up and every publisher of a recorded topic
         is matched by the recorder, steadily for ``stable_s``; False after ``limit_s``."""
         node = self.node
@@ -247,7 +251,7 @@ class RunRecorder:
         rclpy.try_shutdown(context=self.context)
 
 
-def stop_process(proc: subprocess.Popen[bytes], grace_s: float = 10.0) -> int:
+def stop_process(proc: subprocess.Popen[bytes], grace_s: float = STOP_GRACE_S) -> int:
     """SIGINT, then SIGTERM, then SIGKILL; returns the exit code."""
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
@@ -274,6 +278,9 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         # for all of them, so no node misses the start of the run.
         listeners = len(scenario['processes']) - 1 + (1 if record else 0)
         primary_spec['parameters'].setdefault('min_measurement_subscribers', max(1, listeners))
+        # It starts once they are matched; on a loaded machine its own discovery of them
+        # can take longer than the plant's default wait, after which it would run open loop.
+        primary_spec['parameters'].setdefault('startup_wait_s', GRAPH_WAIT_S)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     priorities = {n: int(p.get('realtime_priority', 0))
                   for n, p in scenario['processes'].items()}
@@ -306,7 +313,9 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
             if proc_name == primary and recorder is not None:
                 # The primary (the plant) starts last, once the recorder has matched every
                 # publisher of the other nodes: no output of theirs is lost to discovery.
-                recorder.wait_for_graph(len(order) - 1, limit_s=60.0)
+                if not recorder.wait_for_graph(len(order) - 1):
+                    sys.stderr.write(f'[run {name}] not every node was up and matched after '
+                                     f'{GRAPH_WAIT_S:g} s; starting {primary} anyway\n')
             params = write_params_file(logs, proc_name, spec['parameters'])
             cmd = [sys.executable, '-m', spec['module'], '--ros-args', '--params-file',
                    str(params)]
@@ -316,21 +325,26 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
                 cmd, env=env, stdout=out, stderr=subprocess.STDOUT if quiet else None,
                 stdin=subprocess.DEVNULL,
                 preexec_fn=realtime_scheduling(priorities[proc_name]) if fifo else None)
-        last_report = 0.0
-        while procs[primary].poll() is None:
-            now = time.monotonic() - started
-            if now > float(scenario['timeout_s']):
-                timed_out = True
-                break
-            if any(p.poll() is not None for n, p in procs.items() if n != primary):
-                break
-            if progress and recorder is not None and now - last_report >= 1.0:
-                last_report = now
-                sim = recorder.sim_time_s()
-                total = f' / {float(duration):g}' if duration else ''
-                shown = 'waiting for the first sample' if sim is None else f'{sim:.2f}{total} s'
-                sys.stderr.write(f'[run {name}] wall {now:6.1f} s  sim {shown}\n')
-            time.sleep(0.05)
+        # Simulated time against the scenario's duration (a live bar on a terminal, a line
+        # every tenth or few seconds off it); wall time and the sim/wall rate come with it.
+        total = float(duration) if duration else None
+        with show_progress(total, f'[run {name}] waiting for the first sample', unit='s',
+                           enabled=progress and recorder is not None) as bar:
+            running = False
+            while procs[primary].poll() is None:
+                now = time.monotonic() - started
+                if now > float(scenario['timeout_s']):
+                    timed_out = True
+                    break
+                if any(p.poll() is not None for n, p in procs.items() if n != primary):
+                    break
+                sim = recorder.sim_time_s() if recorder is not None else None
+                if sim is not None and not running:
+                    running = True
+                    bar.restart(f'[run {name}] sim time')
+                sim = sim or 0.0
+                bar.update_to(sim if total is None else min(sim, total))
+                time.sleep(0.05)
     finally:
         if recorder is not None and not timed_out:
             recorder.wait_quiet()

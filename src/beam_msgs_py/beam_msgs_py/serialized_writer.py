@@ -1,30 +1,21 @@
 """Serialised JointState (and Clock) messages packed and read by one ``struct`` call each, for
 publishing and taking them at the sample rate.
 
-Publishing a ``sensor_msgs/JointState`` object costs rclpy a conversion to C and a
-serialisation on every call: 6-8 us for an estimator's outputs (most of it for the channel
-names, which never change), against under 2 us for publishing bytes that are already
-serialised (``Publisher.publish`` accepts ``bytes``). A :class:`SerializedJointStateWriter`
-serialises the message of one fixed layout (names and the lengths of position, velocity and
-effort) once, with the middleware's own serialiser, finds where the stamp and the values sit
-in those bytes (by the XCDR1 layout rules, checked against probe values), keeps only the data
-(the serialiser's buffer has slack after it, which a publisher does not send and rosbags
-refuses), and then packs each sample's stamp and values between the constant pieces of those
-bytes with one ``struct`` call (0.3 us for an estimator's 18 numbers; refilling a numpy copy
-of the buffer and taking its bytes cost 2.4 us).
-Subscribers receive exactly the message an object would give: the writer checks at
-construction that packing the probe values gives the middleware's bytes and that packing
-other values deserialises to the message an object gives, and :func:`joint_state_writer` falls
-back to the message object (:class:`beam_msgs_py.contracts.JointStateWriter`) if that does not
-hold. :meth:`SerializedJointStateWriter.taker` picks a message's numbers from a list of a
-node's outputs by one ``itemgetter``; :func:`bytes_publisher` hands the bytes to the
-publisher's middleware handle; :class:`ClockWriter` packs /clock.
+Publishing a JointState object costs rclpy a conversion to C and a serialisation per call
+(6-8 us for an estimator's outputs, mostly the channel names, which never change);
+``Publisher.publish`` also takes bytes that are already serialised (under 2 us). A
+:class:`SerializedJointStateWriter` serialises one fixed layout once with the middleware's
+own serialiser, locates the stamp and the values in those bytes (XCDR1 layout rules, checked
+against probe values) and packs each sample between the constant pieces (0.3 us for 18
+numbers). It checks at construction that its bytes are the middleware's and deserialise to
+the message an object gives; :func:`joint_state_writer` falls back to the message object
+(:class:`beam_msgs_py.contracts.JointStateWriter`) where they are not.
+:func:`bytes_publisher` hands the bytes to the publisher's middleware handle;
+:class:`ClockWriter` packs /clock.
 
-The other way, :class:`SerializedJointStateReader` reads the stamp and the values of the bytes
-a raw subscription delivers (about 1 us; rclpy's conversion to a message object costs about
-13 us for a measurement), and :class:`TopicReader` is a contract's ``decode`` on bytes: the
-contract's layout with finite values by the reader, anything else deserialised and decoded by
-the contract, with its errors.
+The other way, :class:`SerializedJointStateReader` reads stamp and values from the bytes of a
+raw subscription (about 1 us against 13 us for rclpy's conversion), and :class:`TopicReader`
+is a contract's ``decode`` on bytes, falling back to deserialising anything else.
 """
 
 from __future__ import annotations
@@ -81,7 +72,11 @@ class LayoutError(RuntimeError):
     """The serialised message does not have the layout the writer relies on."""
 
 
-def _checked_columns(topic: str, counts: Sequence[int], columns: Sequence[Sequence[int]],
+#: Indices into a row, one sequence (or integer array) per field: position, velocity, effort.
+Columns = Sequence[Sequence[int] | NDArray[np.intp]]
+
+
+def _checked_columns(topic: str, counts: Sequence[int], columns: Columns,
                      row_length: int) -> list[list[int]]:
     """The columns of a taker as lists of ints: one per field, of the field's length, each
     index within rows of ``row_length`` values."""
@@ -218,7 +213,7 @@ class SerializedJointStateWriter(_Layout):
         return self._pack(self._head, sec, nanosec, pieces[0], *fields[0], pieces[1],
                           *fields[1], pieces[2], *fields[2], pieces[3])
 
-    def taker(self, columns: Sequence[Sequence[int]], row_length: int
+    def taker(self, columns: Columns, row_length: int
               ) -> Callable[[int, list[float]], bytes]:
         """A function ``(stamp_ns, row) -> bytes`` for rows (lists of ``row_length`` floats):
         position, velocity, effort = ``row[columns[i]]`` (one index sequence per field, of
@@ -261,12 +256,12 @@ class MessageJointStateWriter:
         self.counts = (len(self.names), int(velocity_count), int(effort_count))
 
     def __call__(self, stamp_ns: int, values: Sequence[float] | NDArray[np.float64],
-                 velocity: Sequence[float] | None = None,
-                 effort: Sequence[float] | None = None) -> JointState:
+                 velocity: Sequence[float] | NDArray[np.float64] | None = None,
+                 effort: Sequence[float] | NDArray[np.float64] | None = None) -> JointState:
         """The message of sample ``stamp_ns`` [ns] (see :class:`JointStateWriter`)."""
         return self._write(stamp_ns, values, velocity=velocity, effort=effort)
 
-    def taker(self, columns: Sequence[Sequence[int]], row_length: int
+    def taker(self, columns: Columns, row_length: int
               ) -> Callable[[int, list[float]], JointState]:
         """As :meth:`SerializedJointStateWriter.taker`."""
         picked = [np.array(index, dtype=np.intp) for index in _checked_columns(
@@ -313,9 +308,9 @@ def bytes_publisher(publisher: Any, writer: Any) -> Callable[[Any], None]:
     alive (a destroyed handle raises instead of publishing).
     """
     raw = getattr(getattr(publisher, 'handle', None), 'publish_raw', None)
-    if getattr(writer, 'returns_bytes', False) and callable(raw):
-        return raw
-    return publisher.publish
+    publish: Callable[[Any], None] = (
+        raw if getattr(writer, 'returns_bytes', False) and callable(raw) else publisher.publish)
+    return publish
 
 
 def _cdr_reading_format(frame_id: str, names: Sequence[str], counts: Sequence[int],
@@ -442,7 +437,7 @@ class TopicReader:
             return deserialize_message(msg, self.contract.msg_type)
         return msg
 
-    def decode(self, msg: Any) -> tuple[int, Sequence[float]]:
+    def decode(self, msg: Any) -> tuple[int, Sequence[float] | NDArray[np.float64]]:
         """(stamp_ns, values) of a message or its bytes; raises as ``contract.decode``."""
         if msg.__class__ is bytes:
             read = None if self._read is None else self._read(msg)
