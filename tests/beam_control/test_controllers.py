@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from beam_estimation.exact_steps import adaptation_step_2x2
 from beam_estimation.unknown_dynamics import (
     ExtendedStateObserver,
     NominalModel,
@@ -27,7 +28,6 @@ from beam_control.controllers import (
     ControlBatch,
     ControllerSettings,
     ControlStep,
-    exact_parameter_step,
     LAWS,
     one_mode_model_from_modal,
     VibrationController,
@@ -82,12 +82,12 @@ def noisy_stream(seed: int = 3, n: int = 1200,
     ({'filter_time_constant_s': 0.0}, 'filter_time_constant_s'),
     ({'observer_bandwidth_rad_s': -5.0}, 'observer_bandwidth_rad_s'),
     ({'rbf_learning_gain': 0.0}, 'rbf_learning_gain'),
-    ({'rbf_forgetting_rate_1ps': 0.0}, 'rbf_forgetting_rate_1ps'),
+    ({'rbf_forgetting_rate_per_s': 0.0}, 'rbf_forgetting_rate_per_s'),
     ({'rbf_width': -1.0}, 'rbf_width'),
     ({'adaptation_gain': (1e11,)}, 'adaptation_gain'),
     ({'adaptation_gain': (0.0, 1e8)}, 'adaptation_gain'),
     ({'adaptation_gain': (1e40, 1e8)}, 'adaptation_gain'),
-    ({'forgetting_rate_1ps': -0.1}, 'forgetting_rate_1ps'),
+    ({'forgetting_rate_per_s': -0.1}, 'forgetting_rate_per_s'),
     ({'initial_parameters': (1.0, math.nan)}, 'initial_parameters'),
     ({'initial_parameters': (2e6, 1.0)}, 'initial_parameters'),
     ({'law': 'adaptive', 'model': NominalModel(stiffness=-5.0)}, 'initial_parameters'),
@@ -389,7 +389,8 @@ def test_adaptive_anti_windup_freezes_while_saturated_and_projects() -> None:
     assert np.any(~run.adaptation_frozen)
 
 
-def test_exact_parameter_step_against_the_matrix_exponential() -> None:
+def test_adaptive_exact_parameter_step_against_the_matrix_exponential() -> None:
+    """The Ch. 6 Theta_hat step, adaptation_step_2x2(..., tau=h, sign=+1)."""
     from scipy.linalg import expm
 
     rng = np.random.default_rng(2)
@@ -406,13 +407,15 @@ def test_exact_parameter_step_against_the_matrix_exponential() -> None:
         block[:2, :2] = -gamma[:, None] * p * h
         block[:2, 2] = gamma * n * h
         expected = (expm(block) @ np.r_[theta, 1.0])[:2]
-        got = exact_parameter_step(*theta, p[0, 0], p[0, 1], p[1, 1], *n, *g, h)
+        got = adaptation_step_2x2(*theta, p[0, 0], p[0, 1], p[1, 1], *n, *g, tau=h, sign=1.0)
         assert_allclose(got, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
     # singular P: Theta moves by h Gamma N; huge Gamma P h: Theta = P^-1 N
-    assert_allclose(exact_parameter_step(1.0, 2.0, 0.0, 0.0, 0.0, 3.0, 4.0, 10.0, 100.0, 0.5),
+    assert_allclose(adaptation_step_2x2(1.0, 2.0, 0.0, 0.0, 0.0, 3.0, 4.0, 10.0, 100.0,
+                                        tau=0.5, sign=1.0),
                     [1.0 + 0.5 * 100 * 3.0, 2.0 + 0.5 * 1e4 * 4.0], rtol=1e-12)
     p = np.array([[2.0, 0.5], [0.5, 1.0]])
-    assert_allclose(exact_parameter_step(0.0, 0.0, 2.0, 0.5, 1.0, 1.0, 1.0, 1e10, 1e10, 1.0),
+    assert_allclose(adaptation_step_2x2(0.0, 0.0, 2.0, 0.5, 1.0, 1.0, 1.0, 1e10, 1e10,
+                                        tau=1.0, sign=1.0),
                     np.linalg.solve(p, [1.0, 1.0]), rtol=1e-12)
 
 

@@ -90,7 +90,7 @@ CLASSIC_FD_GAINS = {'kp': 0.0, 'kd': 100.0, 'measurement_lowpass_hz': 15.0}
 
 CH5_GAINS = {'alpha': 20.0, 'beta': 100.0, 'filter_time_constant_s': 0.001}
 CH6_GAINS = {'alpha': 120.0, 'beta': 20.0, 'filter_time_constant_s': 0.001,
-             'adaptation_gain': (1e11, 1e8), 'forgetting_rate_1ps': 0.1}
+             'adaptation_gain': (1e11, 1e8), 'forgetting_rate_per_s': 0.1}
 
 
 FD10_TUNED_GAINS = {
@@ -99,7 +99,7 @@ FD10_TUNED_GAINS = {
              'filter_time_constant_s': 0.1},
     'adaptive': {'alpha': 30.0, 'beta': 30.0, 'measurement_lowpass_hz': 25.0,
                  'filter_time_constant_s': 0.1, 'adaptation_gain': (1e11, 1e8),
-                 'forgetting_rate_1ps': 0.1},
+                 'forgetting_rate_per_s': 0.1},
 }
 """Each law's fastest-settling gains on ``fd10`` in :func:`gain_sweep`'s grid (the slow test
 ``test_gain_sweep_best_against_best`` checks they are the sweep's best)."""
@@ -110,7 +110,7 @@ THESIS_2110_TUNED_GAINS = {
              'filter_time_constant_s': 0.0007},
     'adaptive': {'alpha': 5.0, 'beta': 300.0, 'measurement_lowpass_hz': 30.0,
                  'filter_time_constant_s': 0.001, 'adaptation_gain': (1e11, 1e8),
-                 'forgetting_rate_1ps': 0.1},
+                 'forgetting_rate_per_s': 0.1},
 }
 """The same for ``fd10_thesis_one_mode`` (:data:`THESIS_2110_GRID`)."""
 

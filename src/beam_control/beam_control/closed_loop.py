@@ -13,21 +13,23 @@ reached the piezo. Per sample k, in this order (the in-process node test reprodu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from beam_control.controllers import ControlBatch, VibrationController
+from beam_control.laws import VibrationController
+from beam_control.results import ControlBatch
 
 PROGRESS_EVERY = 1000
 """Samples between calls of the ``progress`` callback."""
 
 
 @dataclass(frozen=True)
-class ClosedLoopRun:
-    """One closed-loop run, arrays over samples k = 0..N-1.
+class ClosedLoopRun(ControlBatch):
+    """One closed-loop run: the controller's :class:`~beam_control.results.ControlBatch`
+    and what the plant reported, arrays over samples k = 0..N-1.
 
     Attributes
     ----------
@@ -44,9 +46,6 @@ class ClosedLoopRun:
     applied_command_v : ndarray
         What ``advance`` returned for the command of sample k: the voltage applied over
         [t_k, t_(k+1)) [V].
-    command_v, requested_v, saturated, x1, x2, z, unknown_dynamics_mps2, parameters,
-    adaptation_frozen : ndarray
-        The :class:`~beam_control.controllers.ControlStep` fields (parameters (N, 2)).
     """
 
     stamp_ns: NDArray[np.int64]
@@ -56,23 +55,11 @@ class ClosedLoopRun:
     strain_measured: NDArray[np.float64]
     applied_voltage_v: NDArray[np.float64]
     applied_command_v: NDArray[np.float64]
-    command_v: NDArray[np.float64]
-    requested_v: NDArray[np.float64]
-    saturated: NDArray[np.bool_]
-    x1: NDArray[np.float64]
-    x2: NDArray[np.float64]
-    z: NDArray[np.float64]
-    unknown_dynamics_mps2: NDArray[np.float64]
-    parameters: NDArray[np.float64]
-    adaptation_frozen: NDArray[np.bool_]
 
     @property
     def control(self) -> ControlBatch:
-        """The controller's outputs as a :class:`ControlBatch`."""
-        return ControlBatch(
-            command_v=self.command_v, requested_v=self.requested_v, saturated=self.saturated,
-            x1=self.x1, x2=self.x2, z=self.z, unknown_dynamics_mps2=self.unknown_dynamics_mps2,
-            parameters=self.parameters, adaptation_frozen=self.adaptation_frozen)
+        """The controller's outputs alone, as a :class:`ControlBatch`."""
+        return ControlBatch(**{f.name: getattr(self, f.name) for f in fields(ControlBatch)})
 
 
 def simulate_closed_loop(plant: Any, controller: VibrationController, n_samples: int,
@@ -117,10 +104,8 @@ def simulate_closed_loop(plant: Any, controller: VibrationController, n_samples:
             progress(k + 1, n)
     control = ControlBatch.from_rows(rows)
     return ClosedLoopRun(
-        stamp_ns=stamps, time_s=stamps * 1e-9, tip_measured_m=measured[:, 0].copy(),
-        tip_true_m=true[:, 0].copy(), strain_measured=measured[:, 1].copy(),
-        applied_voltage_v=measured[:, 2].copy(), applied_command_v=applied,
-        command_v=control.command_v, requested_v=control.requested_v,
-        saturated=control.saturated, x1=control.x1, x2=control.x2, z=control.z,
-        unknown_dynamics_mps2=control.unknown_dynamics_mps2, parameters=control.parameters,
-        adaptation_frozen=control.adaptation_frozen)
+        **{f.name: getattr(control, f.name) for f in fields(ControlBatch)},
+        stamp_ns=stamps, time_s=np.asarray(stamps * 1e-9, dtype=np.float64),
+        tip_measured_m=measured[:, 0].copy(), tip_true_m=true[:, 0].copy(),
+        strain_measured=measured[:, 1].copy(),
+        applied_voltage_v=measured[:, 2].copy(), applied_command_v=applied)

@@ -46,25 +46,27 @@ from beam_msgs_py.params import (
 )
 from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer, TopicReader
 from beam_msgs_py.static_executor import check_executor_name, executor_parameter
+from beam_msgs_py.thesis import ONE_MODE_MODEL
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from beam_control.actuator import ActuatorLimits
-from beam_control.controllers import ControllerSettings, LAWS, VibrationController
+from beam_control.laws import VibrationController
+from beam_control.settings import ControllerSettings, LAWS
 
 PARAMETERS: ParameterSpecs = {
     'law': ('pd', text_descriptor(f'Control law: {", ".join(LAWS)}', read_only=True)),
     'sample_rate_hz': (800.0, float_descriptor(
         'Sample rate f_s the law is discretised for [Hz]; the stream period is checked '
         'against it', 1.0, 1e5, read_only=True)),
-    'model_stiffness_per_s2': (1532.98, float_descriptor(
+    'model_stiffness_per_s2': (ONE_MODE_MODEL.stiffness_per_s2[0], float_descriptor(
         'Controller model k1 of (5.3) [1/s^2]', 0.0, 1e9, read_only=True)),
-    'model_damping_per_s': (1.62, float_descriptor(
+    'model_damping_per_s': (ONE_MODE_MODEL.damping_per_s[0], float_descriptor(
         'Controller model c1 of (5.3) [1/s]', -1e6, 1e6, read_only=True)),
-    'model_input_gain': (9.64, float_descriptor(
+    'model_input_gain': (ONE_MODE_MODEL.input_gain[0], float_descriptor(
         'Controller model b1 of (5.3), nonzero [m/(s^2 V)]', -1e6, 1e6, read_only=True)),
-    'tip_mode_shape': (-2.0, float_descriptor(
+    'tip_mode_shape': (ONE_MODE_MODEL.tip_mode_shape[0], float_descriptor(
         'W1(L): the law uses x1 = tip displacement / W1(L), nonzero [-]', -1e3, 1e3,
         read_only=True)),
     'velocity_source': ('euler', text_descriptor(
@@ -86,7 +88,7 @@ PARAMETERS: ParameterSpecs = {
         'ESO bandwidth: error poles (s + w)^3 (5.21) [rad/s]', 1e-3, 1e6, read_only=True)),
     'rbf_learning_gain': (1e4, float_descriptor(
         'RBFNN weight gain Gamma_w (5.19) [-]', 1e-9, 1e15, read_only=True)),
-    'rbf_forgetting_rate_1ps': (800.0, float_descriptor(
+    'rbf_forgetting_rate_per_s': (800.0, float_descriptor(
         'RBFNN forgetting rate l (5.18) [1/s]', 1e-9, 1e9, read_only=True)),
     'rbf_width': (5.0, float_descriptor(
         'RBFNN Gaussian width (5.14) [-]', 1e-9, 1e9, read_only=True)),
@@ -94,7 +96,7 @@ PARAMETERS: ParameterSpecs = {
         'Gamma of (6.11) on Theta1 (stiffness) [-]', 0.0, 1e20)),
     'adaptation_gain_damping': (1e8, float_descriptor(
         'Gamma of (6.11) on Theta2 (damping) [-]', 0.0, 1e20)),
-    'forgetting_rate_1ps': (0.1, float_descriptor(
+    'forgetting_rate_per_s': (0.1, float_descriptor(
         'Forgetting rate l of P and Q (6.5) [1/s]', 1e-9, 1e6, read_only=True)),
     'initial_from_model': (True, text_descriptor(
         'Adaptive: start Theta_hat at the model (k1, c1); false = at initial_stiffness_per_s2 '
@@ -132,9 +134,8 @@ PARAMETERS: ParameterSpecs = {
     'executor': executor_parameter(),
 }
 
-RUNTIME_GAINS = {
-    'alpha': 'alpha', 'beta': 'beta', 'kp': 'kp', 'kd': 'kd',
-}
+SURFACE_GAINS = ('alpha', 'beta', 'kp', 'kd')
+"""Node parameters that are settings of the same name and change without a reset."""
 
 
 def parameter_table() -> str:
@@ -196,11 +197,11 @@ def settings_from_parameters(values: dict[str, Any]) -> ControllerSettings:
             filter_time_constant_s=float(values['filter_time_constant_s']),
             observer_bandwidth_rad_s=float(values['observer_bandwidth_rad_s']),
             rbf_learning_gain=float(values['rbf_learning_gain']),
-            rbf_forgetting_rate_1ps=float(values['rbf_forgetting_rate_1ps']),
+            rbf_forgetting_rate_per_s=float(values['rbf_forgetting_rate_per_s']),
             rbf_width=float(values['rbf_width']),
             adaptation_gain=(float(values['adaptation_gain_stiffness']),
                              float(values['adaptation_gain_damping'])),
-            forgetting_rate_1ps=float(values['forgetting_rate_1ps']),
+            forgetting_rate_per_s=float(values['forgetting_rate_per_s']),
             initial_parameters=initial,
             parameter_bounds=(
                 (float(values['stiffness_bounds_min_per_s2']),
@@ -299,7 +300,7 @@ class ControllerNode(Node):
         self._values.update({p.name: p.value for p in params})
         names = {p.name for p in params}
         changes: dict[str, Any] = {
-            RUNTIME_GAINS[name]: float(self._values[name]) for name in names & set(RUNTIME_GAINS)}
+            name: float(self._values[name]) for name in names & set(SURFACE_GAINS)}
         if names & {'adaptation_gain_stiffness', 'adaptation_gain_damping'}:
             changes['adaptation_gain'] = (float(self._values['adaptation_gain_stiffness']),
                                           float(self._values['adaptation_gain_damping']))
@@ -360,7 +361,7 @@ class ControllerNode(Node):
         self._publish_command(self._write_command(stamp_ns, (command,)))
         self._publish_state(self._write_state(stamp_ns, (
             step.x1, step.x2, step.z, step.unknown_dynamics_mps2, step.parameters[0],
-            step.parameters[1], _finite(step.requested_v), float(step.saturated),
+            step.parameters[1], _zero_if_not_finite(step.requested_v), float(step.saturated),
             float(step.adaptation_frozen))))
         self.counters['samples'] += 1
         if step.saturated:
@@ -436,7 +437,9 @@ class ControllerNode(Node):
             stamp_ns, f'beam_control/{self.get_name()}', level, message, values))
 
 
-def _finite(value: float) -> float:
+def _zero_if_not_finite(value: float) -> float:
+    """``value``, or 0.0 in its place when it is not finite (the state topic's
+    ``requested_v`` field)."""
     return value if math.isfinite(value) else 0.0
 
 
