@@ -1,8 +1,8 @@
 """Closed-loop acceptance: every law from a 0.01 m release on the thesis's plants.
 
-Runs :mod:`beam_bringup.closed_loop_study` (offline, the code the controller node runs) and
-prints its table: settling time (2 %), overshoot, peak |u|, control energy and RMS tip of
-each run, with the thesis's figures beside them.
+Runs :mod:`beam_bringup.closed_loop_study` (offline, the code the controller node runs).
+Its table (settling time (2 %), overshoot, peak |u|, control energy and RMS tip of each
+run, with the thesis's figures beside them) is ``closed_loop_study.closed_loop_report``.
 """
 
 from __future__ import annotations
@@ -11,20 +11,14 @@ import math
 
 import pytest
 
-from beam_bringup.closed_loop_study import (
-    default_cases,
-    format_table,
-    run_case,
-    speed_ratios,
-)
+from beam_bringup.closed_loop_cases import default_cases
+from beam_bringup.closed_loop_study import run_case, speed_ratios
 
 
 @pytest.fixture(scope='module')
 def results() -> dict:
     cases = default_cases()
-    done = {name: run_case(case, quiet=True) for name, case in cases.items()}
-    print('\n' + format_table(list(done.values())))
-    return done
+    return {name: run_case(case, quiet=True) for name, case in cases.items()}
 
 
 def test_no_run_ever_leaves_the_voltage_limits(results: dict) -> None:
@@ -40,26 +34,19 @@ def test_no_run_ever_leaves_the_voltage_limits(results: dict) -> None:
 def test_fd10_pd_settles_at_least_twice_as_fast_as_no_control(results: dict) -> None:
     fd = results['fd10']
     ratio = speed_ratios(fd, 'none', ['pd'])['pd']
-    print(f"\nfd10: free {fd.figures['none']['settling_time_s']:.2f} s (thesis about 15 s), "
-          f"pd {fd.figures['pd']['settling_time_s']:.2f} s (thesis about 5 s): {ratio:.1f}x")
     assert ratio >= 2.0
 
 
 def test_fd10_usde_and_adaptive_against_pd_reported(results: dict) -> None:
     """Reported, not asserted: on this plant USDE and adaptive do not settle 2x faster than
-    PD (the issue's target); the README explains why (same closed-loop poles, spillover-
-    limited gains). What is asserted: both are stable and settle well inside the run."""
+    PD (the issue's target); docs/control-design.md explains why (same closed-loop poles,
+    spillover-limited gains). What is asserted: both are stable and settle well inside the run."""
     fd = results['fd10']
     ratios = speed_ratios(fd, 'pd', ['usde', 'adaptive'])
-    print(f"\nfd10 speed-up over pd: usde {ratios['usde']:.2f}x, adaptive "
-          f"{ratios['adaptive']:.2f}x (target 2x; thesis about 2.5x for adaptive)")
     for label in ('usde', 'adaptive'):
         assert fd.figures[label]['settling_time_s'] < 2.0
     thesis = results['fd10_thesis_model']
     ratios = speed_ratios(thesis, 'pd', ['usde', 'adaptive'])
-    print(f"fd10_thesis_model (the thesis's Theta = 0.83, 1600 as controller model): pd "
-          f"{thesis.figures['pd']['settling_time_s']:.3f} s, speed-up over pd: usde "
-          f"{ratios['usde']:.2f}x, adaptive {ratios['adaptive']:.2f}x")
     # The model error the compensation is there for: USDE gains on PD, adaptive does not
     # lose (its Theta_hat moves off the model), and all three stay well inside the run.
     assert ratios['usde'] > 1.2 and ratios['adaptive'] >= 1.0
@@ -86,8 +73,6 @@ def test_one_mode_usde_rejects_the_disturbance_pd_does_not(results: dict) -> Non
 def test_one_mode_ch6_adaptive_learns_the_plant(results: dict) -> None:
     ch6 = results['one_mode_ch6']
     stiffness, damping = ch6.figures['adaptive']['final_parameters']
-    print(f'\nCh. 6 adaptive: Theta_hat = ({stiffness:.2f}, {damping:.3f}) against '
-          '(1532.98, 1.62), started 20 % low')
     assert abs(stiffness / 1532.98 - 1) < 0.05
     assert ch6.figures['adaptive']['settling_time_s'] <= ch6.figures['pd (Ch. 6 gains)'][
         'settling_time_s']
@@ -96,8 +81,6 @@ def test_one_mode_ch6_adaptive_learns_the_plant(results: dict) -> None:
 def test_submerged_usde_run_is_stable_within_the_limits(results: dict) -> None:
     sub = results['submerged']
     usde = sub.figures['usde']
-    print(f"\nsubmerged 0.24 m: free {sub.figures['none']['settling_time_s']:.1f} s, usde "
-          f"{usde['settling_time_s']:.2f} s, peak |u| {usde['peak_command_v']:.1f} V")
     assert usde['settling_time_s'] < 5.0
     assert usde['within_limits'] == 1.0
 
@@ -105,15 +88,16 @@ def test_submerged_usde_run_is_stable_within_the_limits(results: dict) -> None:
 def test_spillover_spectral_radius_explains_the_fd10_runs() -> None:
     """The linear sampled loop (exact plant, Euler velocity, low-pass) is unstable at the
     thesis gains and stable at the fd10 gains, as the simulations find."""
-    from beam_bringup.closed_loop_study import pd_loop_spectral_radius
+    from beam_control.spillover import pd_loop_spectral_radius
+    from beam_plant.plant import build_model
 
     case = default_cases()['fd10']
     pd = next(law.settings for law in case.laws if law.label == 'pd')
     thesis = pd.replace(alpha=20.0, beta=100.0, measurement_lowpass_hz=0.0)
     no_filter = pd.replace(measurement_lowpass_hz=0.0)
-    radii = {name: pd_loop_spectral_radius(case.plant, settings) for name, settings in (
+    model, period = build_model(case.plant), case.plant.sample_period_s
+    radii = {name: pd_loop_spectral_radius(model, period, settings) for name, settings in (
         ('thesis gains', thesis), ('fd10 gains', pd), ('fd10 gains, no low-pass', no_filter))}
-    print('\n' + ', '.join(f'{name}: {radius:.6f}' for name, radius in radii.items()))
     assert radii['thesis gains'] > 1.1
     assert radii['fd10 gains'] < 0.995
     assert radii['fd10 gains, no low-pass'] > 1.0
@@ -132,7 +116,8 @@ def _fd10_law(result, law: str) -> dict:
 def test_gain_sweep_runs_are_the_study_runs(results: dict, tmp_path) -> None:
     """A sweep point (run in 1 s chunks) settles exactly where the study's run of the same
     law and gains does; a diverging point is stopped and reported as not settled."""
-    from beam_bringup.closed_loop_study import gain_sweep, plot_sweep, SweepGrid
+    from beam_bringup.gain_sweep import gain_sweep, SweepGrid
+    from beam_bringup.study_plots import plot_sweep
 
     case = default_cases()['fd10']
     grid = SweepGrid(gains=((5.0, 20.0),), lowpass_hz=(15.0,),
@@ -152,7 +137,7 @@ def test_gain_sweep_runs_are_the_study_runs(results: dict, tmp_path) -> None:
 
 
 def test_sweep_summaries_pick_the_best_and_match_gains() -> None:
-    from beam_bringup.closed_loop_study import (
+    from beam_bringup.gain_sweep import (
         best_points,
         jointly_faster,
         matched_speedups,
@@ -186,39 +171,36 @@ def test_sweep_summaries_pick_the_best_and_match_gains() -> None:
 @pytest.mark.slow
 def test_gain_sweep_best_against_best() -> None:
     """The issue's FD K = 10 target searched for over alpha, beta, low-pass and kf (the
-    README's sweep tables): the best of each law against the best of pd, and the largest
-    speed-up over pd at matched gains. With a controller model of the right input gain no
-    law gains on pd (and adaptive not even at matched gains); with the thesis's (2.110)
-    model adaptive settles over twice as fast as pd at its best and USDE does not. Also
-    checks that ``fd10_tuned`` runs each law at the sweep's best gains."""
+    sweep tables of docs/control-design.md): the best of each law against the best of pd,
+    and the largest speed-up over pd at matched gains. With a controller model of the right
+    input gain no law gains on pd (and adaptive not even at matched gains); with the
+    thesis's (2.110) model adaptive settles over twice as fast as pd at its best and USDE
+    does not. Also checks that ``fd10_tuned`` runs each law at the sweep's best gains."""
     import os
 
-    from beam_bringup.closed_loop_study import (
+    from beam_bringup.closed_loop_cases import tuned_gains
+    from beam_bringup.gain_sweep import (
         best_points,
-        FD10_TUNED_GAINS,
+        default_sweeps,
         gain_sweep,
         matched_speedups,
-        SWEEP_GRIDS,
-        sweep_table,
-        THESIS_2110_TUNED_GAINS,
     )
 
     cases = default_cases()
-    for name, grid in SWEEP_GRIDS.items():
+    for name, grid in default_sweeps().items():
         points = gain_sweep(cases[name], grid, jobs=os.cpu_count() or 1, quiet=True)
-        print('\n' + sweep_table(name, points))
         best = best_points(points)
         speedup = {law: best['pd'].settling_time_s / best[law].settling_time_s
                    for law in ('usde', 'adaptive')}
         matched = matched_speedups(points)
         if name == 'fd10_thesis_one_mode':
             assert speedup['adaptive'] > 2.0 and speedup['usde'] < 2.0
-            _assert_tuned_gains(best, THESIS_2110_TUNED_GAINS)
+            _assert_tuned_gains(best, tuned_gains('thesis_one_mode_tuned'))
             continue
         assert max(speedup.values()) < 1.1, name
         assert matched['adaptive'][0] < 1.5, name
         if name == 'fd10':
-            _assert_tuned_gains(best, FD10_TUNED_GAINS)
+            _assert_tuned_gains(best, tuned_gains('fd10_tuned'))
 
 
 def _assert_tuned_gains(best: dict, tuned: dict) -> None:
@@ -238,13 +220,6 @@ def test_fd10_thesis_one_mode_adaptive_settles_over_twice_as_fast_as_pd(results:
     settle = {label: figures['settling_time_s'] for label, figures in case.figures.items()}
     ratios = speed_ratios(case, 'pd (Ch. 6 gains)', ['adaptive'])
     ratios.update(speed_ratios(case, 'pd', ['usde', 'usde_eso', 'usde_rbfnn']))
-    print('\nfd10_thesis_one_mode: ' + ', '.join(f'{k} {v:.2f} s' for k, v in settle.items()))
-    print('speed-up over pd (Ch. 6 gains for adaptive): ' + ', '.join(
-        f'{k} {v:.2f}x' for k, v in ratios.items()) + ' (target 2x; thesis about 2.5x for '
-        'adaptive)')
-    stiffness, damping = case.figures['adaptive']['final_parameters']
-    print(f'adaptive Theta_hat ends at ({stiffness:.1f}, {damping:.1f}): it absorbs the 62x '
-          'input-gain error')
     assert all(math.isfinite(value) for value in settle.values())
     assert ratios['adaptive'] >= 2.0
     assert 1.0 < ratios['usde'] < 2.0
@@ -257,8 +232,6 @@ def test_fd10_tuned_laws_settle_within_the_limits(results: dict) -> None:
     tuned = results['fd10_tuned']
     settle = {law: _fd10_law(tuned, law)['settling_time_s'] for law in ('pd', 'usde',
                                                                        'adaptive')}
-    print('\nfd10_tuned (each law at its fastest swept gains): ' + ', '.join(
-        f'{law} {value:.3f} s' for law, value in settle.items()))
     assert all(value < 0.3 for value in settle.values())
     assert max(settle.values()) / min(settle.values()) < 1.3
 
@@ -267,10 +240,7 @@ def test_thesis_two_mode_model_is_unstable_at_the_thesis_gains() -> None:
     """The spillover is in the thesis's own two-mode model (2.112): with x1 taken from the
     tip, the Ch. 5 and Ch. 6 pd gains give a right-half-plane pole near mode 2 for either
     mode-2 damping, in continuous time with an ideal velocity."""
-    from beam_bringup.closed_loop_study import (
-        THESIS_MODE2_DAMPING,
-        thesis_two_mode_rightmost_pole,
-    )
+    from beam_control.spillover import THESIS_MODE2_DAMPING, thesis_two_mode_rightmost_pole
 
     for alpha, beta in ((20.0, 100.0), (120.0, 20.0)):
         for c2 in THESIS_MODE2_DAMPING:
@@ -284,11 +254,10 @@ def test_thesis_two_mode_model_is_unstable_at_the_thesis_gains() -> None:
 def test_fd10_thesis_one_mode_tuned_pd_is_as_fast_as_usde_at_its_own_gains(results: dict) -> None:
     """Each law at its own fastest gains: adaptive beats the best pd by over 2x, usde does
     not; pd at the gains of usde or adaptive (the same law without compensation) is over 2x
-    slower than either. What the README reports as the three ways of reading the target."""
+    slower than either. What docs/control-design.md reports as the three ways of reading
+    the target."""
     figures = results['fd10_thesis_one_mode_tuned'].figures
     settle = {label.split(' (')[0]: f['settling_time_s'] for label, f in figures.items()}
-    print('\nfd10_thesis_one_mode_tuned: '
-          + ', '.join(f'{k} {v:.3f} s' for k, v in settle.items()))
     assert settle['pd'] / settle['adaptive'] > 2.0
     assert settle['pd'] / settle['usde'] < 1.0
     assert settle["pd at usde's gains"] / settle['usde'] > 2.0

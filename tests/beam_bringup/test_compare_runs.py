@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import get_typestore, Stores
 
-from beam_bringup.closed_loop_study import default_cases
+from beam_bringup.closed_loop_cases import default_cases
 from beam_bringup.compare import compare_runs, format_comparison, main
 from beam_bringup.recorder import BagWriter
 
@@ -104,7 +104,6 @@ def test_rows_hold_the_offline_figures(bags: dict) -> None:
     assert math.isfinite(rows[0]['control_settling_time_s'])       # usde settles in 1.5 s
     assert math.isinf(rows[1]['control_settling_time_s'])          # pd keeps an offset
     table = format_comparison(rows)
-    print('\n' + table)
     assert table.splitlines()[0].startswith('| run | law | samples | settling 2 % [s]')
     usde_line = next(line for line in table.splitlines() if line.startswith('| USDE |'))
     assert f"| {rows[0]['control_settling_time_s']:.3f} |" in usde_line
@@ -149,7 +148,6 @@ def test_estimates_table_holds_the_final_relative_errors(bags: dict, tmp_path: P
     assert rows[1]['one_mode_theta1_rel_error'] == pytest.approx(0.01, rel=1e-12)
     assert rows[1]['one_mode_theta2_rel_error'] == pytest.approx(-0.001, rel=1e-12)
     table = format_comparison(rows)
-    print('\n' + table)
     assert '| run | one_mode_theta1 rel. error | one_mode_theta2 rel. error |' in table
     assert '| estimator | +1.00e-02 | -1.00e-03 |' in table
     assert '| usde | usde |' in table           # the closed-loop table keeps the other run

@@ -126,9 +126,6 @@ def test_lockstep_closed_loop_equals_offline_loop(ros_context: object, law: str,
     assert_allclose(stamps, np.arange(samples) * PERIOD_NS, rtol=0, atol=0)
     commands = np.array([c for _, c, _ in recorder.commands[:samples]])
     states = np.array([v for _, v in recorder.states[:samples]])
-    difference = np.max(np.abs(commands - reference.command_v))
-    print(f'\n{law} on {plant.model.name}: max |node - offline| command {difference:.3e} V, '
-          f'peak |u| {np.max(np.abs(commands)):.2f} V')
     assert_allclose(commands, reference.command_v, rtol=0, atol=1e-12)
     assert_allclose(states[:, 0], reference.x1, rtol=0, atol=1e-12)
     assert_allclose(states[:, 4:6], reference.parameters, rtol=1e-12, atol=1e-12)
@@ -168,10 +165,6 @@ def test_saturating_gain_stays_clipped_and_recovers_when_lowered(ros_context: ob
     assert np.all(np.isfinite(states))
     low, high = controller.settings.parameter_bounds[0]
     assert np.all((states[:, 4] >= low) & (states[:, 4] <= high))
-    print(f'\nsaturated {saturated[before].mean():.0%} of the samples at beta = 1e5, '
-          f'{saturated[after].mean():.0%} in the last 2 s at beta = 20; '
-          f'|tip| at the end {abs(states[-1, 0] * 2):.2e} m; '
-          f'Theta1_hat in [{states[:, 4].min():.1f}, {states[:, 4].max():.1f}]')
     assert saturated[before].mean() > 0.5
     assert saturated[after].mean() == 0.0
     assert np.max(np.abs(states[after, 0])) < 0.02 * 0.01 / 2.0
@@ -235,13 +228,7 @@ def test_watchdog_commands_zero_when_samples_stop_and_resumes(ros_context: objec
     assert np.max(np.abs(before[-50:])) > 1.0, 'the law was not commanding anything'
     first_zero = pause[0]
     # The requirement is checked on the stamps (sample time); the wall-clock latency of the
-    # trip, measured inside the controller, is printed (bench/bench_closed_loop_realtime.py
-    # measures it across processes).
-    print(f'\nwatchdog: the first 0 V command answers sample time last + '
-          f'{(first_zero[0] - last_stamp) / PERIOD_NS:.0f} periods; the controller tripped '
-          f'{controller.watchdog_delay_s * RATE_HZ:.2f} periods (wall) after its last valid '
-          f"sample; {len(pause)} zero commands during the pause; trips "
-          f"{controller.counters['watchdog_trips']}")
+    # trip depends on the load (bench/bench_closed_loop_realtime.py measures it).
     assert first_zero[0] - last_stamp <= 3 * PERIOD_NS
     assert all(c == 0.0 for _, c, _ in pause)
     assert len(pause) >= 5

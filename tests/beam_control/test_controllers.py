@@ -472,8 +472,6 @@ def test_measurement_lowpass_has_unit_dc_gain_and_minus_3_db_at_its_cutoff() -> 
     t = np.arange(8000) * period
     steps = controller.batch(0.002 * np.sin(2 * np.pi * 15.0 * t), 0.0)
     amplitude = np.max(np.abs(steps.x1[4000:])) * 2.0
-    print(f'\nlow-pass at its 15 Hz cut-off: gain {amplitude / 0.002:.6f} '
-          f'(1/sqrt(2) = {1 / math.sqrt(2):.6f})')
     assert amplitude / 0.002 == pytest.approx(1 / math.sqrt(2), rel=2e-3)
 
 

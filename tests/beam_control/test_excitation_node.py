@@ -90,8 +90,6 @@ def test_excitation_commands_stay_within_the_actuator_limits(ros_context: object
         bench.destroy_node()
     values = np.array([v for _, v in bench.commands])
     raw = 200.0 + Excitation('square', 50.0, 7.0).batch(np.arange(120) * period * 1e-9)
-    print(f'requested {raw.min():.0f}..{raw.max():.0f} V, sent {values.min():.0f}..'
-          f'{values.max():.0f} V, {node.clipped} clipped')
     assert raw.max() > 220.0 and values.max() == 220.0
     assert_allclose(values, np.clip(raw, -20.0, 220.0), rtol=0, atol=1e-12)
     assert node.clipped == int((raw > 220.0).sum()) > 0

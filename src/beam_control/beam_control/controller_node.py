@@ -139,7 +139,7 @@ SURFACE_GAINS = ('alpha', 'beta', 'kp', 'kd')
 
 
 def parameter_table() -> str:
-    """The README table of the controller node's parameters."""
+    """The Markdown table of the controller node's parameters (for the docs)."""
     return markdown_parameter_table(PARAMETERS)
 
 
