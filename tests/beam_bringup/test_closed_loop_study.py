@@ -264,3 +264,39 @@ def test_fd10_thesis_one_mode_tuned_pd_is_as_fast_as_usde_at_its_own_gains(resul
     assert settle["pd at adaptive's gains"] / settle['adaptive'] > 2.0
     for f in figures.values():
         assert f['saturated_fraction'] == 0.0
+
+
+def test_report_holds_the_table_and_the_speedup_lines_of_the_data(results: dict) -> None:
+    from beam_bringup.closed_loop_study import adaptive_estimates, closed_loop_report
+
+    report = closed_loop_report(list(results.values()))
+    lines = report.splitlines()
+    rows = sum(len(result.case.laws) for result in results.values())
+    assert lines[0].startswith('| case | law | settling 2 % [s] |')
+    assert len(lines) == 2 + rows + 5
+    ratios = speed_ratios(results['fd10'], 'pd', ['usde', 'adaptive'])
+    assert (f"fd10: settling speed-up over pd: usde {ratios['usde']:.2f}x, adaptive "
+            f"{ratios['adaptive']:.2f}x") in lines
+    assert any(line.startswith('fd10_thesis_one_mode: settling speed-up over pd: usde ')
+               and line.endswith('(over pd with the Ch. 6 gains)') for line in lines)
+    estimates = adaptive_estimates(list(results.values()))
+    assert set(estimates) >= {'one_mode_ch6 / adaptive', 'fd10 / adaptive'}
+    assert estimates['one_mode_ch6 / adaptive'] == tuple(
+        results['one_mode_ch6'].figures['adaptive']['final_parameters'])
+
+
+def test_cli_lists_the_cases_and_picks_them_by_name(capsys: pytest.CaptureFixture) -> None:
+    from beam_bringup.closed_loop_study import main, spillover_report
+
+    assert main(['--list']) == 0
+    listed = [line.split(':')[0] for line in capsys.readouterr().out.splitlines()]
+    assert listed == list(default_cases())
+    assert main(['--case', 'one_mode_ch6', 'fd10', '--models']) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split(':')[0] for line in out] == ['one_mode_ch6', 'fd10']
+    assert 'k1 = 1226.38 1/s^2' in out[0]
+    with pytest.raises(SystemExit):
+        main(['--case', 'no_such_case'])
+    report = spillover_report()
+    assert '| 5 | 20 | 15 | 0.993458 | 5.25 |' in report
+    assert '| 20 | 100 | 1.62 | 85.69 +261.94j | unstable |' in report
