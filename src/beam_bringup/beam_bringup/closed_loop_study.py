@@ -101,6 +101,12 @@ def speed_ratios(result: CaseResult, reference: str, labels: Sequence[str]
     return ratios
 
 
+def run_study(names: Sequence[str] | None = None, quiet: bool = False) -> list[CaseResult]:
+    """:func:`run_case` for the named cases in that order (default: all, in file order)."""
+    cases = default_cases()
+    return [run_case(cases[name], quiet=quiet) for name in (names or list(cases))]
+
+
 def speedup_lines(result: CaseResult) -> list[str]:
     """The case's "settling speed-up over ..." lines (its ``speedups`` in the data)."""
     labels = {law.key: law.label for law in result.case.laws}
@@ -200,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'{name}: k1 = {model.stiffness:.6g} 1/s^2, c1 = {model.damping:.6g} 1/s, '
                   f'b1 = {model.input_gain:.6g} m/(s^2 V)')
         return 0
-    results = [run_case(cases[name], quiet=args.quiet) for name in names]
+    results = run_study(names, quiet=args.quiet)
     print(closed_loop_report(results))
     if args.output is not None:
         from beam_bringup.study_plots import plot_results
