@@ -86,8 +86,9 @@ def test_setup_files(name: str) -> None:
 def test_package_imports_from_the_source_tree(name: str, tmp_path: Path) -> None:
     """The venv's Python imports each package, with its docstring, from src/: an editable
     install (a stale copy in site-packages would hide source edits). Asked of a fresh
-    interpreter, because in this one tests/ is on sys.path and its tests/<package> folders
-    stand in for the packages themselves as namespace packages."""
+    interpreter, outside the repository. No folder under tests/ may bear a package's name:
+    with tests/ on sys.path it would stand in for the package as a namespace package."""
+    assert not (SRC_DIR.parent / 'tests' / name).exists()
     script = (f'import {name} as package\n'
               'print(package.__file__)\n'
               'print(bool(package.__doc__ and package.__doc__.strip()))\n')

@@ -59,7 +59,7 @@ class ClosedLoopCase:
 def study_data() -> dict[str, Any]:
     """The parsed ``closed_loop_cases.yaml``."""
     # Beside this file rather than importlib.resources.files('beam_bringup'): under pytest
-    # (pythonpath = tests) that name resolves to the namespace package tests/beam_bringup.
+    # (pythonpath = tests) that name resolves to the namespace package tests/bringup.
     text = Path(__file__).with_name(CASES_FILE).read_text(encoding='utf-8')
     data = yaml.safe_load(text)
     if not isinstance(data, dict) or 'cases' not in data:

@@ -19,7 +19,6 @@ import math
 import os
 from pathlib import Path
 import sys
-import time
 from typing import Sequence
 
 from beam_control.closed_loop import ClosedLoopRun, simulate_closed_loop
@@ -30,6 +29,7 @@ from beam_plant.plant import build_model, PlantSimulation
 
 from beam_bringup.closed_loop_cases import ClosedLoopCase, default_cases, study_data
 from beam_bringup.gain_sweep import default_sweeps, gain_sweep, sweep_grids, sweep_table
+from beam_bringup.progress import progress
 
 
 @dataclass
@@ -46,19 +46,12 @@ def run_case(case: ClosedLoopCase, quiet: bool = False) -> CaseResult:
     result = CaseResult(case)
     samples = int(round(case.duration_s * case.plant.sample_rate_hz))
     for law in case.laws:
-        started = time.perf_counter()
-
-        def progress(done: int, total: int, label: str = law.label) -> None:
-            if not quiet:
-                sys.stderr.write(f'\r  {case.name} / {label}: {done}/{total} samples')
-                sys.stderr.flush()
-
-        run = simulate_closed_loop(
-            PlantSimulation(case.plant),
-            VibrationController(1.0 / case.plant.sample_rate_hz, law.settings), samples,
-            progress=progress)
-        if not quiet:
-            sys.stderr.write(f' ({time.perf_counter() - started:.1f} s)\n')
+        with progress(samples, f'{case.name} / {law.label}', unit='samples',
+                      enabled=not quiet) as bar:
+            run = simulate_closed_loop(
+                PlantSimulation(case.plant),
+                VibrationController(1.0 / case.plant.sample_rate_hz, law.settings), samples,
+                progress=lambda done, _total: bar.update_to(done))
         figures = summarise_closed_loop(run.time_s, run.tip_true_m, run.command_v)
         limits = law.settings.limits
         figures['within_limits'] = float(

@@ -10,7 +10,6 @@ from __future__ import annotations
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import math
-import sys
 from typing import Any, Mapping, Sequence
 
 from beam_control.closed_loop import simulate_closed_loop
@@ -21,6 +20,7 @@ from beam_plant.plant import PlantConfig, PlantSimulation
 import numpy as np
 
 from beam_bringup.closed_loop_cases import ClosedLoopCase, gains_label, study_data
+from beam_bringup.progress import progress
 
 
 @dataclass(frozen=True)
@@ -111,16 +111,13 @@ def gain_sweep(case: ClosedLoopCase, grid: SweepGrid | None = None, jobs: int = 
     outcomes = pool.map(_sweep_run, work, chunksize=4) if pool else map(_sweep_run, work)
     points = []
     try:
-        for (law, alpha, beta, cutoff, kf), (settle, peak) in zip(runs, outcomes):
-            points.append(SweepPoint(law, alpha, beta, cutoff, kf, settle, peak))
-            if not quiet:
-                sys.stderr.write(f'\r  sweep {case.name}: {len(points)}/{len(runs)} runs')
-                sys.stderr.flush()
+        with progress(len(runs), f'sweep {case.name}', unit='runs', enabled=not quiet) as bar:
+            for (law, alpha, beta, cutoff, kf), (settle, peak) in zip(runs, outcomes):
+                points.append(SweepPoint(law, alpha, beta, cutoff, kf, settle, peak))
+                bar.update(1)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    if not quiet:
-        sys.stderr.write('\n')
     return points
 
 

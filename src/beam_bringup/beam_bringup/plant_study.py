@@ -1,6 +1,6 @@
 """Figures of the plant models for the docs: each function returns numbers, none prints.
 
-The tests in tests/beam_plant assert on these functions; the docs generator calls
+The tests in tests/plant assert on these functions; the docs generator calls
 :func:`figure_rows` (or ``python -m beam_bringup.plant_study``, which prints the table).
 Equations by thesis number: (A.19) analytic frequencies, (2.90) balanced truncation,
 (4.25) the I/O model.

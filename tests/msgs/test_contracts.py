@@ -70,7 +70,7 @@ def test_qos_choices() -> None:
 def test_rosbags_and_rclpy_agree_on_the_wire_format() -> None:
     # rosbags encodes, rclpy decodes, and decode() works on both message flavours. (rclpy's
     # serialize_message pads its buffer with stray bytes that rosbags refuses; the DDS wire
-    # copy that the recorder stores has none, see tests/beam_bringup/test_closed_loop_graph.py.)
+    # copy that the recorder stores has none, see tests/bringup/test_closed_loop_graph.py.)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     cls = typestore.types
     stamp = cls['builtin_interfaces/msg/Time'](sec=0, nanosec=8_750_000)
