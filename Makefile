@@ -20,7 +20,7 @@ unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: setup test test-all lint demo bench docs colcon clean
+.PHONY: kernels setup test test-all lint demo bench docs colcon clean
 
 setup: $(STAMP)
 
@@ -50,6 +50,9 @@ $(STAMP): requirements.txt $(PACKAGE_FILES)
 	$(PY) -m pip install --quiet --progress-bar off -r requirements.txt
 	@# --no-build-isolation builds with the pinned setuptools, offline and fast.
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PACKAGES),-e src/$(p))
+	@# Compile the estimators' numba kernels into their cache once (about a minute), so that
+	@# no node or test pays for it at its first sample.
+	$(PY) -m beam_estimation.kernels
 	@touch $@
 
 # ruff, then mypy: every package at its default level (pyproject.toml), then beam_msgs_py
@@ -102,3 +105,9 @@ colcon: $(STAMP)
 
 clean:
 	rm -rf build install log
+
+# numba's cache notices a change in the file of a kernel, not in a kernel it calls from
+# another file: after editing one, drop the whole cache and compile it again.
+kernels: $(STAMP)
+	find src -path '*__pycache__*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
+	$(PY) -m beam_estimation.kernels

@@ -76,30 +76,29 @@ def estimator_common_parameters() -> str:
 def closed_loop_results_table() -> str:
     """The closed-loop study's table: every case and law (minutes on a busy 2-core machine)."""
     from beam_bringup import closed_loop_study as study
-    cases = study.default_cases()
-    return study.format_table([study.run_case(case, quiet=True) for case in cases.values()])
+    return study.format_table(study.run_study(quiet=True))
 
 
 def spillover_table() -> str:
     """Spectral radius of the sampled pd loop on the FD K = 10 beam (``--spillover``)."""
     from beam_bringup import closed_loop_study as study
-    case = study.default_cases()['fd10']
-    return study.spillover_table(case.plant, case.laws[0].settings.model,
-                                 study.SPILLOVER_GAINS, study.SPILLOVER_LOWPASS_HZ)
+    return study.case_spillover_table()
 
 
 def fd10_sweep_table() -> str:
     """The gain sweep on ``fd10`` (``--sweep --cases fd10``; 20 min and more on 2 cores)."""
     from beam_bringup import closed_loop_study as study
-    points = study.gain_sweep(study.default_cases()['fd10'], study.SWEEP_GRIDS['fd10'],
-                              jobs=os.cpu_count() or 1, quiet=True)
-    return study.sweep_table('fd10', points)
+    from beam_bringup import gain_sweep
+    points = gain_sweep.gain_sweep(study.default_cases()['fd10'],
+                                   gain_sweep.default_sweeps()['fd10'],
+                                   jobs=os.cpu_count() or 1, quiet=True)
+    return gain_sweep.sweep_table('fd10', points)
 
 
 def thesis_two_mode_spillover_table() -> str:
     """Rightmost pole of the thesis's two-mode model (2.112) under pd (``--spillover``)."""
     from beam_bringup import closed_loop_study as study
-    return study.thesis_two_mode_table(study.SPILLOVER_GAINS[:3], study.THESIS_MODE2_DAMPING)
+    return study.thesis_spillover_table()
 
 
 def table41_results_table() -> str:

@@ -19,7 +19,7 @@ import math
 import os
 from pathlib import Path
 import sys
-from typing import Sequence
+from typing import Any, Sequence
 
 from beam_control.closed_loop import ClosedLoopRun, simulate_closed_loop
 from beam_control.laws import VibrationController
@@ -135,18 +135,33 @@ def adaptive_estimates(results: Sequence[CaseResult]) -> dict[str, tuple[float, 
     return estimates
 
 
-def spillover_report(cases: dict[str, ClosedLoopCase] | None = None) -> str:
-    """What ``--spillover`` prints: the pd loop's spectral radius on the case of the data's
-    ``spillover`` entry, and the thesis's two-mode model (2.112) at the first gains."""
+def _spillover_spec() -> tuple[dict[str, Any], list[tuple[float, float]]]:
     spec = study_data()['spillover']
+    return spec, [(float(alpha), float(beta)) for alpha, beta in spec['gains']]
+
+
+def case_spillover_table(cases: dict[str, ClosedLoopCase] | None = None) -> str:
+    """The pd loop's spectral radius on the case of the data's ``spillover`` entry."""
+    spec, gains = _spillover_spec()
     case = (cases or default_cases())[spec['case']]
-    gains = [(float(alpha), float(beta)) for alpha, beta in spec['gains']]
     lowpass = [float(cutoff) for cutoff in spec['lowpass_hz']]
+    return spillover_table(build_model(case.plant), case.plant.sample_period_s,
+                           case.laws[0].settings.model, gains, lowpass)
+
+
+def thesis_spillover_table() -> str:
+    """The thesis's two-mode model (2.112) under pd at the first gains of the entry."""
+    spec, gains = _spillover_spec()
+    return thesis_two_mode_table(gains[:int(spec['two_mode_gains'])])
+
+
+def spillover_report(cases: dict[str, ClosedLoopCase] | None = None) -> str:
+    """What ``--spillover`` prints: :func:`case_spillover_table`, then
+    :func:`thesis_spillover_table`."""
     return '\n'.join([
-        spillover_table(build_model(case.plant), case.plant.sample_period_s,
-                        case.laws[0].settings.model, gains, lowpass),
+        case_spillover_table(cases),
         '\nThe thesis two-mode model (2.112), x1 = y / -2, continuous time:\n',
-        thesis_two_mode_table(gains[:int(spec['two_mode_gains'])])])
+        thesis_spillover_table()])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

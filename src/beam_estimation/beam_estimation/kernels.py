@@ -1,9 +1,9 @@
 """Compile every per-sample kernel of the estimators once, into numba's cache.
 
-The kernels compile at their first call (a few seconds each, about 30 s of CPU for all,
-see docs/estimation-one-mode-and-unknown-dynamics.md); a setup step or CI job that runs
-``python -m beam_estimation.kernels`` first pays that once, so that no node or test pays it
-at its first sample.
+The kernels compile at their first call (seconds to a minute each; see
+docs/estimation-one-mode-and-unknown-dynamics.md and docs/estimation-multi-mode.md).
+``make setup`` runs ``python -m beam_estimation.kernels`` and so pays that once, and no node
+or test pays it at its first sample.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 def compile_kernels() -> float:
     """Run each estimator's ``step`` and ``batch`` once; returns the seconds it took."""
     from beam_estimation.differentiator import DifferentiatorSettings
+    from beam_estimation.multi_mode import compile_kernels as compile_multi_mode_kernels
     from beam_estimation.one_mode import OneModeChain, OneModeEstimator
     from beam_estimation.unknown_dynamics import (
         ExtendedStateObserver,
@@ -43,6 +44,7 @@ def compile_kernels() -> float:
         sampled.step(0.0, 0.0, 0.0)
         sampled.batch(zeros, zeros, zeros)
     ExtendedStateObserver(1e-3, use_measured_velocity=True).step(0.0, 0.0, 0.0)
+    compile_multi_mode_kernels()
     return time.perf_counter() - start
 
 
