@@ -3,11 +3,11 @@
 Each node is built in-process and its ``on_measurement`` callback is called directly, so
 the figure is the whole callback: decode, admission, the algorithm, encode and publish (no
 subscriber). Estimator nodes get the bytes the plant publishes (a 7 Hz square-wave run of
-the one-mode plant), controller nodes the measurements of a closed-loop usde run
+the one-mode plant), controller nodes those of a closed-loop usde run, packed likewise
 (``bench_controller.py``). Every callback is timed on its own; a node's figure is the
 median over its samples, and with ``--repeats N`` the median over N passes, each pass
 running every node once in turn, so that a slow phase of the machine touches all of them.
-The target (issue 11): every node within 3x of the differentiator node's median in the
+The target: every node within 3x of the differentiator node's median in the
 same run. Prints only.
 
 Run: ``.venv/bin/python bench/bench_estimator_nodes.py [--repeats N] [--samples N]``.
@@ -86,11 +86,12 @@ def estimator_messages(samples: int) -> list[bytes]:
             for i, row in enumerate(measured)]
 
 
-def controller_messages(samples: int) -> list[object]:
-    """Measurements of a closed-loop usde run (bench_controller.py's signal)."""
+def controller_messages(samples: int) -> list[bytes]:
+    """Measurements of a closed-loop usde run (bench_controller.py's signal), packed as
+    published: the controller's subscription takes bytes, as the estimators' do."""
     tip_m, applied_v = bench_controller.record_signal(samples)
-    return [contracts.MEASUREMENT.encode(contracts.sample_stamp_ns(k, RATE_HZ),
-                                         (tip_m[k], 0.0, applied_v[k]))
+    write = joint_state_writer(contracts.MEASUREMENT)
+    return [write(contracts.sample_stamp_ns(k, RATE_HZ), [tip_m[k], 0.0, applied_v[k]])
             for k in range(samples)]
 
 

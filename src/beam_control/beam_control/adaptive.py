@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from beam_estimation.exact_steps import adaptation_step_2x2
+from beam_estimation.exact_steps import adaptation_step_2x2, forgetting_trapezoid
 from beam_estimation.one_mode import filter_weights
 import numpy as np
 from numpy.typing import NDArray
@@ -116,12 +116,12 @@ class AdaptiveLaw:
         warmup = self._warmup_samples
         if k > warmup:
             # (6.5) by the trapezoid rule with the exact forgetting factor e^(-l h)
-            forget, forget_half_h, half_h = self._forget, self._forget_half_h, self._half_h
-            p11 = forget * p11 + forget_half_h * self._i11 + half_h * i11
-            p12 = forget * p12 + forget_half_h * self._i12 + half_h * i12
-            p22 = forget * p22 + forget_half_h * self._i22 + half_h * i22
-            q1 = forget * q1 + forget_half_h * self._j1 + half_h * j1
-            q2 = forget * q2 + forget_half_h * self._j2 + half_h * j2
+            weights = self._forget, self._forget_half_h, self._half_h
+            p11 = forgetting_trapezoid(p11, self._i11, i11, *weights)
+            p12 = forgetting_trapezoid(p12, self._i12, i12, *weights)
+            p22 = forgetting_trapezoid(p22, self._i22, i22, *weights)
+            q1 = forgetting_trapezoid(q1, self._j1, j1, *weights)
+            q2 = forgetting_trapezoid(q2, self._j2, j2, *weights)
         if k and k >= warmup and not saturated:
             # Theta_hat' = -Gamma (P Theta_hat - N), N = Q + Phi z, Phi = [-x1, -x2]
             theta1, theta2 = adaptation_step_2x2(

@@ -19,6 +19,7 @@ from beam_estimation import exact_steps
 exp_or_inf = numba.njit(cache=True)(exact_steps.exp_or_inf)
 phi1 = numba.njit(cache=True)(exact_steps.phi1)
 lambda_min_2x2 = numba.njit(cache=True)(exact_steps.lambda_min_2x2)
+forgetting_trapezoid = numba.njit(cache=True)(exact_steps.forgetting_trapezoid)
 
 
 def _calling_compiled(function: Callable[..., Any], **compiled: Any) -> Callable[..., Any]:

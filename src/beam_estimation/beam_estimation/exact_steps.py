@@ -1,8 +1,9 @@
 """Exact steps of linear laws that are stiff at the thesis's gains.
 
-``phi1`` and the 2 x 2 adaptation step serve the one-mode estimator of Ch. 3 and the
-adaptive controller of Ch. 6 alike. Plain ``math`` on floats, so that a compiled kernel can
-call the same code.
+``phi1``, the forgetting trapezoid of the auxiliary filters and the 2 x 2 adaptation step
+serve the one-mode estimator of Ch. 3 and the adaptive controller of Ch. 6 alike. Plain
+``math`` on floats, so that a compiled kernel can call the same code
+(:mod:`beam_estimation.exact_kernels`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,17 @@ def phi1(z: float) -> float:
     if z >= EXP_OVERFLOW:
         return math.inf
     return math.expm1(z) / z
+
+
+def forgetting_trapezoid(value: float, previous_integrand: float, integrand: float,
+                         forget: float, forget_half_tau: float, half_tau: float) -> float:
+    """One step of X' = -l X + I by the trapezoid rule with the exact forgetting factor.
+
+    ``forget`` = e^(-l tau), ``forget_half_tau`` = e^(-l tau) tau / 2, ``half_tau`` = tau / 2:
+    X_k = e^(-l tau) X_(k-1) + tau/2 (e^(-l tau) I_(k-1) + I_k), as (3.7) and (6.5) filter
+    the entries of M, N (P, Q).
+    """
+    return forget * value + forget_half_tau * previous_integrand + half_tau * integrand
 
 
 def adaptation_step_2x2(theta1: float, theta2: float, m11: float, m12: float, m22: float,

@@ -38,6 +38,7 @@ STATE_SIZE = 21
 
 _adaptation_step_2x2 = exact_kernels.adaptation_step_2x2
 _lambda_min_2x2 = exact_kernels.lambda_min_2x2
+_forgetting_trapezoid = exact_kernels.forgetting_trapezoid
 
 
 @numba.njit(cache=True, error_model='numpy')
@@ -90,11 +91,11 @@ def one_mode_step(state: NDArray[np.float64], params: NDArray[np.float64], x1: f
             forget = params[FORGET]
             old = params[FORGET_HALF_TAU]
             new = params[HALF_TAU]
-            m11 = forget * m11 + old * state[P11] + new * p11
-            m12 = forget * m12 + old * state[P12] + new * p12
-            m22 = forget * m22 + old * state[P22] + new * p22
-            n1 = forget * n1 + old * state[Q1] + new * q1
-            n2 = forget * n2 + old * state[Q2] + new * q2
+            m11 = _forgetting_trapezoid(m11, state[P11], p11, forget, old, new)
+            m12 = _forgetting_trapezoid(m12, state[P12], p12, forget, old, new)
+            m22 = _forgetting_trapezoid(m22, state[P22], p22, forget, old, new)
+            n1 = _forgetting_trapezoid(n1, state[Q1], q1, forget, old, new)
+            n2 = _forgetting_trapezoid(n2, state[Q2], q2, forget, old, new)
         excitation = _lambda_min_2x2(m11, m12, m22)
         frozen = excitation < params[THRESHOLD]
         if not frozen:
