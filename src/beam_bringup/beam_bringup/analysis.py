@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from beam_msgs_py import contracts
 import numpy as np
@@ -59,6 +60,7 @@ def load_run(path: Path | str) -> RecordedRun:
             run.message_counts[connection.topic] = connection.msgcount
         for connection, _, raw in reader.messages():
             topic = connection.topic
+            msg: Any
             if connection.msgtype == 'sensor_msgs/msg/JointState':
                 msg = reader.deserialize(raw, connection.msgtype)
                 if topic == contracts.TRUE_MODAL.name:

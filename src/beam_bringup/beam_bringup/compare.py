@@ -60,15 +60,15 @@ def compare_runs(paths: Sequence[Path | str], labels: Sequence[str] | None = Non
     ValueError
         ``labels`` is not one per bag, or a bag has no measurement samples.
     """
-    paths = [Path(p) for p in paths]
-    if not paths:
+    bags = [Path(p) for p in paths]
+    if not bags:
         raise ValueError('give at least one bag')
     if labels is None:
-        labels = [p.name for p in paths]
-    if len(labels) != len(paths):
-        raise ValueError(f'{len(labels)} labels for {len(paths)} bags')
+        labels = [p.name for p in bags]
+    if len(labels) != len(bags):
+        raise ValueError(f'{len(labels)} labels for {len(bags)} bags')
     rows, runs = [], []
-    for label, path in zip(labels, paths):
+    for label, path in zip(labels, bags):
         if not path.exists():
             raise FileNotFoundError(f'no bag at {path}')
         run = load_run(path)

@@ -72,6 +72,7 @@ def plot_estimates(run: RecordedRun, path: Path) -> Path | None:
                              constrained_layout=True, squeeze=False)
     for ax, (kind, which) in zip(axes[:, 0], panels):
         if kind == 'one_mode':
+            assert one is not None       # a one_mode panel exists only with its series
             t = (one.stamps_ns - one.stamps_ns[0]) * 1e-9
             ax.plot(t, one.values[:, which], lw=0.8, label='estimate')
             if truth is not None:
@@ -80,6 +81,7 @@ def plot_estimates(run: RecordedRun, path: Path) -> Path | None:
                            label='truth')
             ax.set_ylabel(['Θ1 [1/s]', 'Θ2 [1/s²]'][which])
         else:
+            assert multi is not None
             t = (multi.stamps_ns - multi.stamps_ns[0]) * 1e-9
             count = len(multi.names)
             for i, name in enumerate(multi.names):

@@ -315,9 +315,9 @@ def clock_message(stamp_ns: int) -> Clock:
 
 def modal_message(
     stamp_ns: int,
-    natural_frequency: Sequence[float],
-    damping_ratio: Sequence[float],
-    input_gain: Sequence[float],
+    natural_frequency: Sequence[float] | NDArray[np.float64],
+    damping_ratio: Sequence[float] | NDArray[np.float64],
+    input_gain: Sequence[float] | NDArray[np.float64],
 ) -> JointState:
     """JointState of modal parameters: names mode1..n, position omega, velocity zeta,
     effort b_bar."""

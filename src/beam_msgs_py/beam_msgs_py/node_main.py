@@ -7,7 +7,7 @@ message naming the parameter, instead of a traceback.
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TypeVar
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -24,23 +24,27 @@ CONFIGURATION_ERRORS = (
 )
 
 
-def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None,
-             spin: Callable[[Node], Any] | None = None) -> int:
+NodeT = TypeVar('NodeT', bound=Node)
+
+
+def run_node(factory: Callable[[], NodeT], name: str, args: Sequence[str] | None = None,
+             spin: Callable[[NodeT], Any] | None = None) -> int:
     """Build the node with ``factory`` and spin it until SIGINT or external shutdown; returns
     the process exit code. ``spin`` defaults to
     :func:`beam_msgs_py.static_executor.spin_with_parameter` for a node with an ``executor``
     parameter, else ``rclpy.spin``."""
     rclpy.init(args=None if args is None else list(args))
-    node = None
+    node: Node | None = None
     try:
         try:
-            node = factory()
+            built = factory()
         except CONFIGURATION_ERRORS as error:
             sys.stderr.write(f'{name}: invalid configuration: {error}\n')
             return 2
+        node = built
         if spin is None:
-            spin = spin_with_parameter if node.has_parameter('executor') else rclpy.spin
-        spin(node)
+            spin = spin_with_parameter if built.has_parameter('executor') else rclpy.spin
+        spin(built)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as error:  # noqa: BLE001 - only a race with shutdown is forgiven

@@ -193,8 +193,8 @@ class SerializedJointStateWriter(_Layout):
             raise LayoutError(f'{self.topic}: packed bytes are not the serialised message')
 
     def __call__(self, stamp_ns: int, values: Sequence[float] | NDArray[np.float64],
-                 velocity: Sequence[float] | None = None,
-                 effort: Sequence[float] | None = None) -> bytes:
+                 velocity: Sequence[float] | NDArray[np.float64] | None = None,
+                 effort: Sequence[float] | NDArray[np.float64] | None = None) -> bytes:
         """The serialised message of sample ``stamp_ns`` [ns]: ``values`` in ``position``,
         and ``velocity`` and ``effort`` (of their fixed lengths) where given; a field not
         given repeats its last values (zeros at first)."""

@@ -288,7 +288,7 @@ def collocation_release(n_modes: int, length: float) -> NDArray[np.float64]:
     n = integer_in_range('n_modes', n_modes, 1, MAX_MODES)
     points = length * np.arange(1, n + 1) / n
     matrix = _shapes(n, points, length, 0).T
-    return np.linalg.solve(matrix, points / length)
+    return np.asarray(np.linalg.solve(matrix, points / length), dtype=np.float64)
 
 
 def galerkin_model(n_modes: int, setup: BeamSetup = DEFAULT_SETUP,
