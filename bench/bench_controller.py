@@ -21,6 +21,7 @@ import argparse
 import gc
 import os
 import time
+from typing import Callable
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -92,6 +93,17 @@ def time_algorithm(law: str, tip_m: np.ndarray, applied_v: np.ndarray) -> np.nda
     return durations
 
 
+def time_calls(callback: Callable[[object], object], messages: list[object]) -> np.ndarray:
+    """Duration [ns] of ``callback(msg)`` for each message, in order."""
+    durations = np.empty(len(messages), dtype=np.int64)
+    clock = time.perf_counter_ns
+    for k, msg in enumerate(messages):
+        start = clock()
+        callback(msg)
+        durations[k] = clock() - start
+    return durations
+
+
 def time_node(law: str, context: Context, messages: list[object]) -> tuple[np.ndarray, int]:
     """Per-sample duration [ns] of ControllerNode.on_measurement, and samples counted."""
     params = [Parameter(name, value=value) for name, value in CONTROLLER_OVERRIDES.items()]
@@ -100,14 +112,7 @@ def time_node(law: str, context: Context, messages: list[object]) -> tuple[np.nd
     params.append(Parameter('stale_after_samples', value=10_000_000))
     node = ControllerNode(context=context, parameter_overrides=params)
     try:
-        callback = node.on_measurement
-        durations = np.empty(len(messages), dtype=np.int64)
-        clock = time.perf_counter_ns
-        for k, msg in enumerate(messages):
-            start = clock()
-            callback(msg)
-            durations[k] = clock() - start
-        return durations, int(node.counters['samples'])
+        return time_calls(node.on_measurement, messages), int(node.counters['samples'])
     finally:
         node.destroy_node()
 

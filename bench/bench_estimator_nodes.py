@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import time
 from typing import Any, Callable
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -104,13 +103,7 @@ def time_callback(make: Callable[[], Any], messages: list[Any]) -> tuple[float, 
     warm.destroy_node()
     node = make()
     try:
-        callback = node.on_measurement
-        durations = np.empty(len(messages), dtype=np.int64)
-        clock = time.perf_counter_ns
-        for k, msg in enumerate(messages):
-            start = clock()
-            callback(msg)
-            durations[k] = clock() - start
+        durations = bench_controller.time_calls(node.on_measurement, messages)
         counters = node.counters
         done = int(counters.get('published', counters.get('samples', 0)))
         return float(np.median(durations)) * 1e-3, done
