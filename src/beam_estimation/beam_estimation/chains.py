@@ -16,7 +16,6 @@ from beam_msgs_py.thesis import ONE_MODE_MODEL
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from beam_estimation.batching import hold_refused
 from beam_estimation.multi_mode import batch_side_by_side, MultiModeEstimator
 from beam_estimation.unknown_dynamics import (
     ExtendedStateObserver,
@@ -39,6 +38,17 @@ def make_unknown_dynamics_estimator(method: str, sample_period_s: float, model: 
     if method == 'rbfnn':
         return RBFNetworkEstimator(sample_period_s, model, **settings)
     raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
+
+
+def hold_refused(rows: NDArray[np.float64], accepted: NDArray[np.bool_],
+                 previous: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Outputs of all samples from those of the accepted ones: a refused one repeats the last.
+
+    ``rows`` has one row per True of ``accepted``; ``previous`` is the output before them.
+    """
+    first = np.asarray(previous, dtype=float).reshape(1, -1)
+    held = np.vstack([first, rows.reshape(-1, first.shape[1])])
+    return held[np.cumsum(accepted)]
 
 
 class UnknownDynamicsChain:
