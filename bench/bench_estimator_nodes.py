@@ -5,10 +5,11 @@ the figure is the whole callback: decode, admission, the algorithm, encode and p
 subscriber). Estimator nodes get the bytes the plant publishes (a 7 Hz square-wave run of
 the one-mode plant), controller nodes those of a closed-loop usde run, packed likewise
 (``bench_controller.py``). Every callback is timed on its own; a node's figure is the
-median over its samples, and with ``--repeats N`` the median over N passes, each pass
-running every node once in turn, so that a slow phase of the machine touches all of them.
-The target: every node within 3x of the differentiator node's median in the
-same run. Prints only.
+median over its samples. With ``--repeats N`` every node runs once per pass, in turn; a
+node's ratio is its median over the differentiator node's in the same pass (seconds apart,
+so that a slow phase of the machine touches both), and the figures printed are the medians
+over the N passes. The target: every node within 3x of the differentiator node. Prints
+only.
 
 Run: ``.venv/bin/python bench/bench_estimator_nodes.py [--repeats N] [--samples N]``.
 """
@@ -113,8 +114,9 @@ def time_callback(make: Callable[[], Any], messages: list[Any]) -> tuple[float, 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--repeats', type=int, default=3,
-                        help='passes over all nodes; the median pass is reported (default 3)')
+    parser.add_argument('--repeats', type=int, default=5,
+                        help='passes over all nodes; the medians over them are reported '
+                             '(default 5)')
     parser.add_argument('--samples', type=int, default=4000,
                         help='samples per node and pass (default 4000)')
     args = parser.parse_args(argv)
@@ -140,15 +142,16 @@ def main(argv: list[str] | None = None) -> int:
                 medians[name].append(median)
     finally:
         rclpy.try_shutdown(context=context)
-    reference = statistics.median(medians[REFERENCE])
-    print(f'Node callbacks, median per sample of {args.samples} samples, median of '
-          f'{max(1, args.repeats)} passes; load {os.getloadavg()[0]:.2f}; target: within '
-          f'{TARGET_RATIO:g}x of the {REFERENCE} node')
+    passes = len(medians[REFERENCE])
+    print(f'Node callbacks, median per sample of {args.samples} samples; medians over '
+          f'{passes} passes of the time and of the ratio to the {REFERENCE} node in the '
+          f'same pass; load {os.getloadavg()[0]:.2f}; target: within {TARGET_RATIO:g}x')
     print(f'{"node":<40} {"median [us]":>11} {"ratio":>7} {"target":>7} {"samples":>8}')
     failed = 0
     for name, _, _ in cases:
         median = statistics.median(medians[name])
-        ratio = median / reference
+        ratio = statistics.median(
+            mine / theirs for mine, theirs in zip(medians[name], medians[REFERENCE]))
         verdict = 'PASS' if ratio <= TARGET_RATIO else 'FAIL'
         failed += verdict == 'FAIL'
         print(f'{name:<40} {median:>11.1f} {ratio:>6.2f}x {verdict:>7} {done[name]:>8}')

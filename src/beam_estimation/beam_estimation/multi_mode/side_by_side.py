@@ -36,12 +36,19 @@ class _Group:
         self.channels = len(members[0].channel_names)
         self._y, self._u = np.empty(1), np.empty(1)
         self.row = np.empty((len(members), 1, self.channels))
+        self._flat = self.row.reshape(-1)         # a view: the members' rows one after another
 
     def step(self, y: float, u: float) -> FloatArray:
         """One sample: the rows (members, 1, channels)."""
         self._y[0], self._u[0] = y, u
         run_samples(self.ints, self.config, self.state, self._y, self._u, self.row)
         return self.row
+
+    def step_list(self, y: float, u: float) -> list[float]:
+        """One sample: the members' rows concatenated, as a list of floats."""
+        self._y[0], self._u[0] = y, u
+        run_samples(self.ints, self.config, self.state, self._y, self._u, self.row)
+        return self._flat.tolist()
 
     def batch(self, ys: FloatArray, us: FloatArray) -> FloatArray:
         """Samples: (members, N, channels)."""
@@ -96,7 +103,8 @@ class MultiModeSideBySide:
         self._indices = _groups(members)
         self._groups = [_Group([members[i] for i in indices]) for indices in self._indices]
         self._order = np.argsort(np.concatenate(self._indices), kind='stable')
-        self._single = len(self._groups) == 1
+        # One group holds the members in estimator order: its rows need no reordering.
+        self._single = self._groups[0] if len(self._groups) == 1 else None
 
     @property
     def rejected_updates(self) -> int:
@@ -110,8 +118,8 @@ class MultiModeSideBySide:
 
     def _rows(self, y: float, u: float) -> FloatArray:
         """The members' rows in estimator order, (members, channels)."""
-        if self._single:
-            return self._groups[0].step(y, u)[:, 0]
+        if self._single is not None:
+            return self._single.step(y, u)[:, 0]
         rows = np.concatenate([group.step(y, u)[:, 0] for group in self._groups])
         return rows[self._order]
 
@@ -121,6 +129,8 @@ class MultiModeSideBySide:
 
     def step_list(self, y: float, u: float) -> list[float]:
         """:meth:`step` as a list of floats (for the node)."""
+        if self._single is not None:
+            return self._single.step_list(y, u)
         return self._rows(y, u).reshape(-1).tolist()
 
     def batch(self, y: ArrayLike, u: ArrayLike) -> FloatArray:
