@@ -12,10 +12,12 @@ processes:
   differentiator:
     module: beam_estimation.differentiator_node
     parameters:
+      gains_profile: thesis
       lipschitz_bound: 50.0
   one_mode:
     module: beam_estimation.one_mode_node
     parameters:
+      gains_profile: thesis
       model_input_gain: 9.64
       tip_mode_shape: -2.0
   plant:

@@ -29,21 +29,22 @@ processes:
       publisher_depth: 200
   differentiator:
     module: beam_estimation.differentiator_node
-    parameters: {sample_rate_hz: 800.0}
+    parameters: {sample_rate_hz: 800.0, gains_profile: thesis}
   one_mode:
     module: beam_estimation.one_mode_node
     parameters:
       sample_rate_hz: 800.0
+      gains_profile: thesis
       model_input_gain: -0.159851   # the controller model's input gain (x1 = tip / W1(L))
       gamma_theta1: 1.0e+7    # the thesis's Ch. 3 gains for the FD K = 10 beam
       gamma_theta2: 1.0e+10
       lipschitz_bound: 40.0
   unknown_dynamics:
     module: beam_estimation.unknown_dynamics_node
-    parameters: {sample_rate_hz: 800.0, method: usde}
+    parameters: {sample_rate_hz: 800.0, method: usde, gains_profile: thesis}
   multi_mode:
     module: beam_estimation.multi_mode_node
-    parameters: {sample_rate_hz: 800.0, method: adaptive, n_modes: 2}
+    parameters: {sample_rate_hz: 800.0, method: adaptive, n_modes: 2, gains_profile: thesis}
   plant:
     module: beam_plant.plant_node
     realtime_priority: 50

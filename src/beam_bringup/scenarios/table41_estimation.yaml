@@ -19,6 +19,7 @@ processes:
       n_modes: 2
       method: adaptive,gradient,ls
       filter_pole_rad_s: 100.0
+      gains_profile: thesis
   plant:
     module: beam_plant.plant_node
     parameters:

@@ -3,7 +3,8 @@
 Publishes x1_hat [m] and x2_hat [m/s] on ``/beam/estimation/differentiator/states``,
 stamped with the stamp of the sample they answer.
 
-Run: ``ros2 run beam_estimation differentiator --ros-args -p lipschitz_bound:=50.0`` or
+Run: ``ros2 run beam_estimation differentiator --ros-args -p lipschitz_bound:=50.0``
+(without it the bound comes from ``gains_profile`` and the ``prior_*`` parameters) or
 ``python -m beam_estimation.differentiator_node``.
 """
 
@@ -19,17 +20,33 @@ from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer
 
 from beam_estimation.differentiator import LevantDifferentiator, VARIANTS
 from beam_estimation.estimator_node import EstimatorNode
+from beam_estimation.gains_profile import check_profile, prior_from_values, profile_parameters
+from beam_estimation.tuning import differentiator_settings, THESIS_DIFFERENTIATOR_LIPSCHITZ
 
 PARAMETERS = {
-    'lipschitz_bound': (50.0, float_descriptor(
-        'Bound L on |d2y/dt2| of the tip [m/s^2]; sets alpha1 = 1.5 sqrt(L), '
-        'alpha2 = 1.1 L', 1e-12, 1e12)),
+    'lipschitz_bound': (0.0, float_descriptor(
+        'Bound L on |d2y/dt2| of the MEASURED TIP y [m/s^2]; sets alpha1 = 1.5 sqrt(L), '
+        'alpha2 = 1.1 L; 0 = from the gains profile', 0.0, 1e12)),
     'alpha1': (0.0, float_descriptor('alpha1 [m^(1/2)/s]; 0 = 1.5 sqrt(L)', 0.0, 1e12)),
     'alpha2': (0.0, float_descriptor('alpha2 [m/s^2]; 0 = 1.1 L', 0.0, 1e12)),
     'variant': ('implicit', text_descriptor(
         "'implicit' (chattering-free backward-Euler step) or 'explicit' (Euler, as the "
         'thesis)')),
+    **profile_parameters(0.0),
 }
+
+
+def differentiator_bound(sample_period_s: float, values: dict[str, Any]) -> tuple[float, str]:
+    """The bound [m/s^2 of the tip] of the values (given, or the profile's) and why."""
+    if float(values['lipschitz_bound']) > 0.0:
+        return float(values['lipschitz_bound']), 'lipschitz_bound given'
+    if check_profile(values) == 'thesis':
+        return THESIS_DIFFERENTIATOR_LIPSCHITZ, (
+            f'thesis profile: lipschitz_bound {THESIS_DIFFERENTIATOR_LIPSCHITZ:g} m/s^2')
+    prior = prior_from_values(values)
+    derived = differentiator_settings(prior, sample_period_s)
+    return derived.value.lipschitz_bound, (  # type: ignore[attr-defined]
+        f'auto profile from {prior.source}: {derived.summary()}')
 
 
 def make_differentiator(sample_period_s: float, values: dict[str, Any]) -> LevantDifferentiator:
@@ -37,8 +54,9 @@ def make_differentiator(sample_period_s: float, values: dict[str, Any]) -> Levan
     if values['variant'] not in VARIANTS:
         raise ValueError(f"parameter 'variant': choose one of {list(VARIANTS)}, got "
                          f"{values['variant']!r}")
+    bound, _ = differentiator_bound(sample_period_s, values)
     return LevantDifferentiator(
-        sample_period_s, float(values['lipschitz_bound']),
+        sample_period_s, bound,
         alpha1=float(values['alpha1']) or None, alpha2=float(values['alpha2']) or None,
         variant=str(values['variant']))
 
@@ -55,8 +73,11 @@ class DifferentiatorNode(EstimatorNode):
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
-        """See :func:`make_differentiator`."""
-        return make_differentiator(sample_period_s, values)
+        """See :func:`make_differentiator`; logs the bound it chose."""
+        differentiator = make_differentiator(sample_period_s, values)
+        self.log_gains(sample_period_s, 'differentiator',
+                       differentiator_bound(sample_period_s, values)[1])
+        return differentiator
 
     def step_algorithm(self, y: float, u: float) -> Any:
         """The differentiator takes the tip only."""

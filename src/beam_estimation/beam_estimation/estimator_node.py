@@ -99,6 +99,7 @@ class EstimatorNode(Node, ABC):
                  extra_parameters: ParameterSpecs,
                  **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self._gains_logged: dict[str, str] = {}
         self._parameter_specs = dict(COMMON_PARAMETERS, **extra_parameters)
         for name, (default, descriptor) in self._parameter_specs.items():
             self.declare_parameter(name, default, descriptor)
@@ -166,6 +167,17 @@ class EstimatorNode(Node, ABC):
     @abstractmethod
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
         """Build the algorithm; raise ValueError (naming the parameter) on bad values."""
+
+    def log_gains(self, sample_period_s: float, estimator: str, line: str) -> None:
+        """Log at INFO which gains ``estimator`` runs with and why (``line``), once per new
+        choice, and only for the stream's own sample period (not for trial builds)."""
+        period = self.gate.sample_period_s
+        if period is None or abs(sample_period_s - period) > 1e-12 * period:
+            return
+        if self._gains_logged.get(estimator) == line:
+            return
+        self._gains_logged[estimator] = line
+        self.get_logger().info(f'{estimator} gains: {line}')
 
     def step_algorithm(self, y: float, u: float) -> Any:
         """One sample through the algorithm; returns what :meth:`publish_outputs` needs."""

@@ -24,6 +24,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from beam_estimation.estimator_node import EstimatorNode
+from beam_estimation.gains_profile import check_profile, prior_from_values, profile_parameters
 from beam_estimation.multi_mode import (
     AdaptiveGains,
     EstimatorSettings,
@@ -34,13 +35,19 @@ from beam_estimation.multi_mode import (
     MultiModeSideBySide,
     thesis_gains,
 )
+from beam_estimation.tuning import (
+    multi_mode_gains,
+    THESIS_FILTER_POLE_RAD_S,
+    THESIS_MULTI_MODE_FORGETTING_PER_S,
+)
 
 THESIS = [0.0]
+"""The "from the gains profile" value of the array parameters."""
 
 
 def _array(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(
-        description=description + '; [0.0] = the thesis gains (Sec. 4.4)',
+        description=description + '; [0.0] = from the gains profile',
         type=ParameterType.PARAMETER_DOUBLE_ARRAY)
 
 
@@ -49,10 +56,12 @@ PARAMETERS = {
     'method': ('adaptive', text_descriptor(
         "'adaptive', 'gradient', 'ls', or a comma-separated list run side by side",
         read_only=True)),
-    'filter_pole_rad_s': (100.0, float_descriptor(
-        'lambda of Lambda(s) = (s + lambda)^(2n) [rad/s]', 1e-3, 1e6)),
-    'forgetting_rate_per_s': (0.01, float_descriptor(
-        'Forgetting l of the P/Q filters (4.12) [1/s]', 0.0, 1e6)),
+    'filter_pole_rad_s': (0.0, float_descriptor(
+        'lambda of Lambda(s) = (s + lambda)^(2n) [rad/s]; 0 = from the gains profile '
+        '(thesis: 100)', 0.0, 1e6)),
+    'forgetting_rate_per_s': (-1.0, float_descriptor(
+        'Forgetting l of the P/Q filters (4.12) [1/s]; < 0 = from the gains profile '
+        '(thesis: 0.01)', -1.0, 1e6)),
     'freeze_threshold': (0.0, float_descriptor(
         'Freeze adaptation while lambda_min(P) is below this (0 = never) [-]', 0.0, 1e30)),
     'modal_every_n_samples': (1, int_descriptor(
@@ -61,9 +70,10 @@ PARAMETERS = {
     'adaptive_gain': (THESIS, _array('Gamma of (4.20), one value or one per parameter')),
     'adaptive_initial_gain': (THESIS, _array('diag H(0) of (4.16), one per parameter')),
     'adaptive_gain_forgetting_rate_per_s': (-1.0, float_descriptor(
-        'gamma of (4.16) [1/s]; < 0 = the thesis value', -1.0, 1e6)),
+        'gamma of (4.16) [1/s]; < 0 = from the gains profile', -1.0, 1e6)),
     'gradient_gain': (THESIS, _array('diag Gamma1 of (4.26), one per parameter')),
     'ls_initial_covariance': (THESIS, _array('diag Gamma2(0) of (4.27), one per parameter')),
+    **profile_parameters(10.0),
 }
 
 
@@ -71,12 +81,16 @@ def _given(values: list[float]) -> bool:
     return list(values) != THESIS
 
 
-def method_gains(method: str, n_modes: int, values: dict[str, Any]) -> Any:
-    """The gains of one method: the thesis's, with any given parameter replacing them."""
+def method_gains(method: str, n_modes: int, values: dict[str, Any],
+                 auto: AdaptiveGains | None = None) -> Any:
+    """The gains of one method: ``auto`` (the adaptive law's from the prior) or the
+    thesis's, with any given parameter replacing them."""
     try:
         base: Any = thesis_gains(method, n_modes)
     except ValueError:
         base = None
+    if method == 'adaptive' and auto is not None:
+        base = auto
     try:
         if method == 'adaptive':
             gain = values['adaptive_gain']
@@ -107,23 +121,57 @@ def method_gains(method: str, n_modes: int, values: dict[str, Any]) -> Any:
         raise ValueError(f'{method} gains: {error}') from None
 
 
+def profile_settings(sample_period_s: float, values: dict[str, Any]
+                     ) -> tuple[float, float, AdaptiveGains | None, str]:
+    """(filter pole [rad/s], forgetting l [1/s], the adaptive gains or None for the
+    thesis's, one line saying which and why) of the profile, before given parameters."""
+    if check_profile(values) == 'thesis':
+        return (THESIS_FILTER_POLE_RAD_S, THESIS_MULTI_MODE_FORGETTING_PER_S, None,
+                'thesis profile: lambda 100 rad/s, l 0.01 1/s, the gains of Sec. 4.4')
+    prior = prior_from_values(values)
+    derived = multi_mode_gains(prior, int(values['n_modes']), sample_period_s)
+    pole, gains, settings = derived.value  # type: ignore[misc]
+    return (pole, settings.forgetting_rate_per_s, gains,
+            f'auto profile from {prior.source}: {derived.summary()} (gradient and ls keep '
+            "the thesis's gains)")
+
+
 def make_multi_mode(sample_period_s: float, values: dict[str, Any]) -> MultiModeSideBySide:
     """The estimator(s) a node's parameter values describe."""
+    return _make_multi_mode(sample_period_s, values)[0]
+
+
+def _make_multi_mode(sample_period_s: float, values: dict[str, Any]
+                     ) -> tuple[MultiModeSideBySide, str]:
     methods = [m.strip() for m in str(values['method']).split(',') if m.strip()]
     unknown = [m for m in methods if m not in METHODS]
     if not methods or unknown or len(set(methods)) != len(methods):
         raise ValueError(f"parameter 'method': give one or more of {list(METHODS)} "
                          f"(comma-separated, no repeats), got {values['method']!r}")
     n_modes = int(values['n_modes'])
+    pole, forgetting, auto, why = profile_settings(sample_period_s, values)
+    given = []
+    if float(values['filter_pole_rad_s']) > 0.0:
+        pole = float(values['filter_pole_rad_s'])
+        given.append('filter_pole_rad_s')
+    if float(values['forgetting_rate_per_s']) >= 0.0:
+        forgetting = float(values['forgetting_rate_per_s'])
+        given.append('forgetting_rate_per_s')
+    given += [name for name in ('adaptive_gain', 'adaptive_initial_gain', 'gradient_gain',
+                                'ls_initial_covariance') if _given(values[name])]
+    if float(values['adaptive_gain_forgetting_rate_per_s']) >= 0.0:
+        given.append('adaptive_gain_forgetting_rate_per_s')
+    if given:
+        why += '; given: ' + ', '.join(given)
     settings = EstimatorSettings(
-        forgetting_rate_per_s=float(values['forgetting_rate_per_s']),
+        forgetting_rate_per_s=forgetting,
         freeze_threshold=float(values['freeze_threshold']),
         modal_every_n_samples=int(values['modal_every_n_samples']))
     return MultiModeSideBySide({
         method: MultiModeEstimator(
-            n_modes, sample_period_s, float(values['filter_pole_rad_s']), method=method,
-            gains=method_gains(method, n_modes, values), settings=settings)
-        for method in methods})
+            n_modes, sample_period_s, pole, method=method,
+            gains=method_gains(method, n_modes, values, auto), settings=settings)
+        for method in methods}), why
 
 
 class MultiModeEstimatorNode(EstimatorNode):
@@ -137,8 +185,10 @@ class MultiModeEstimatorNode(EstimatorNode):
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
-        """See :func:`make_multi_mode`."""
-        return make_multi_mode(sample_period_s, values)
+        """See :func:`make_multi_mode`; logs the gains it chose."""
+        estimators, why = _make_multi_mode(sample_period_s, values)
+        self.log_gains(sample_period_s, 'multi-mode estimator', why)
+        return estimators
 
     def _make_layout(self) -> tuple[Any, Any, Any, Any]:
         """Packers of both topics from a row of the outputs (Theta/excitation, and

@@ -22,6 +22,8 @@ from beam_msgs_py.thesis import ONE_MODE_MODEL
 
 from beam_estimation.chains import make_unknown_dynamics_estimator, METHODS, UnknownDynamicsChain
 from beam_estimation.estimator_node import EstimatorNode
+from beam_estimation.gains_profile import check_profile, prior_from_values, profile_parameters
+from beam_estimation.tuning import THESIS_UNKNOWN_DYNAMICS_LIPSCHITZ, tip_acceleration_bound
 from beam_estimation.unknown_dynamics import NominalModel
 from beam_estimation.velocity import VELOCITY_SOURCES, VelocitySource
 
@@ -36,8 +38,10 @@ PARAMETERS = {
     'tip_mode_shape': (ONE_MODE_MODEL.tip_mode_shape[0], float_descriptor(
         'Tip per modal displacement W1(L) [-]', -1e3, 1e3)),
     'velocity_source': ('levant', text_descriptor("x2 from 'euler' or 'levant'")),
-    'lipschitz_bound': (100.0, float_descriptor(
-        "Levant bound on |x1''| [m/s^2]", 1e-12, 1e12)),
+    'lipschitz_bound': (0.0, float_descriptor(
+        'Levant bound on |d2y/dt2| of the MEASURED TIP y [m/s^2]; the differentiator runs on '
+        'x1 = y / W1(L) with the bound divided by |W1(L)|; 0 = from the gains profile',
+        0.0, 1e12)),
     'filter_time_constant_s': (0.001, float_descriptor(
         'USDE/RBFNN filter constant kf [s]', 1e-7, 1e3)),
     'observer_bandwidth_rad_s': (1000.0, float_descriptor(
@@ -46,7 +50,21 @@ PARAMETERS = {
     'rbf_forgetting_rate_per_s': (800.0, float_descriptor(
         'RBFNN forgetting l [1/s]', 0.0, 1e9)),
     'rbf_width': (5.0, float_descriptor('RBFNN Gaussian width [-]', 1e-9, 1e9)),
+    **profile_parameters(0.0),
 }
+
+
+def tip_bound(sample_period_s: float, values: dict[str, Any]) -> tuple[float, str]:
+    """The Levant bound [m/s^2 of the tip] of the values (given, or the profile's), and why."""
+    if float(values['lipschitz_bound']) > 0.0:
+        return float(values['lipschitz_bound']), 'lipschitz_bound given'
+    if check_profile(values) == 'thesis':
+        return THESIS_UNKNOWN_DYNAMICS_LIPSCHITZ, (
+            f'thesis profile: lipschitz_bound {THESIS_UNKNOWN_DYNAMICS_LIPSCHITZ:g} m/s^2 of '
+            'the tip (100 on x1)')
+    prior = prior_from_values(values, float(values['model_input_gain']))
+    bound, reason = tip_acceleration_bound(prior, sample_period_s)
+    return bound, f'auto profile from {prior.source}: {reason}'
 
 
 def make_unknown_dynamics_chain(sample_period_s: float, values: dict[str, Any]
@@ -70,7 +88,11 @@ def make_unknown_dynamics_chain(sample_period_s: float, values: dict[str, Any]
                   'widths': float(values['rbf_width'])},
     }[method]
     estimator = make_unknown_dynamics_estimator(method, sample_period_s, model, settings)
-    velocity = VelocitySource(sample_period_s, source, float(values['lipschitz_bound']))
+    shape = float(values['tip_mode_shape'])
+    if shape == 0.0:
+        raise ValueError("parameter 'tip_mode_shape': must be nonzero")
+    bound, _ = tip_bound(sample_period_s, values)
+    velocity = VelocitySource(sample_period_s, source, bound / abs(shape))
     try:
         return UnknownDynamicsChain(estimator, velocity, float(values['tip_mode_shape']))
     except ValueError as error:
@@ -89,8 +111,12 @@ class UnknownDynamicsEstimatorNode(EstimatorNode):
         self.subscribe_inputs()
 
     def make_algorithm(self, sample_period_s: float, values: dict[str, Any]) -> Any:
-        """See :func:`make_unknown_dynamics_chain`."""
-        return make_unknown_dynamics_chain(sample_period_s, values)
+        """See :func:`make_unknown_dynamics_chain`; logs the differentiator bound it chose."""
+        chain = make_unknown_dynamics_chain(sample_period_s, values)
+        if str(values['velocity_source']) == 'levant':
+            self.log_gains(sample_period_s, 'unknown-dynamics differentiator',
+                           tip_bound(sample_period_s, values)[1])
+        return chain
 
     def publish_outputs(self, stamp_ns: int, outputs: Any) -> None:
         """x1, x2 and the estimator's channels (F_w_hat first)."""

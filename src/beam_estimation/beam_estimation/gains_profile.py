@@ -1,0 +1,84 @@
+"""The gains profile and the prior of the estimator nodes, as node parameters.
+
+``gains_profile`` = ``'auto'`` derives every gain the node is not given from a
+:class:`~beam_estimation.tuning.BeamPrior` (the ``prior_*`` parameters: a rough first-mode
+frequency, or, with ``prior_first_mode_rad_s`` = 0, the nominal Galerkin model of the default
+beam); ``'thesis'`` takes the thesis's gains. A gain parameter given explicitly (not its
+"from the profile" default) overrides either. The rules: docs/estimation-tuning.md.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+from beam_msgs_py.params import float_descriptor, ParameterSpecs, text_descriptor
+from beam_plant.galerkin import galerkin_model
+from beam_plant.properties import BeamSetup
+
+from beam_estimation.tuning import BeamPrior, PROFILES
+
+NOMINAL_MODES = 3
+"""Modes of the nominal model a prior is read from."""
+
+
+def profile_parameters(input_amplitude_v: float) -> ParameterSpecs:
+    """The ``gains_profile`` and ``prior_*`` parameters, with this default for the expected
+    input amplitude (0 for a node that usually sees a free release)."""
+    return {
+        'gains_profile': ('auto', text_descriptor(
+            "'auto': gains the node is not given are derived from the prior_* parameters "
+            "(docs/estimation-tuning.md); 'thesis': the thesis's gains")),
+        'prior_first_mode_rad_s': (0.0, float_descriptor(
+            "Prior for 'auto': first-mode frequency, higher modes by cantilever ratios; 0 = "
+            'the nominal Galerkin model of the default beam [rad/s]', 0.0, 1e7)),
+        'prior_damping_ratio': (0.0, float_descriptor(
+            "Prior for 'auto': first-mode damping ratio; 0 = the nominal model's, or 0.01 "
+            'with a frequency prior [-]', 0.0, 0.9)),
+        'prior_tip_amplitude_m': (0.01, float_descriptor(
+            "Prior for 'auto': expected peak |tip displacement| [m]", 1e-9, 10.0)),
+        'prior_input_amplitude_v': (float(input_amplitude_v), float_descriptor(
+            "Prior for 'auto': expected peak |voltage|; 0 = free vibration [V]", 0.0, 1e5)),
+        'prior_tip_noise_std_m': (1e-6, float_descriptor(
+            "Prior for 'auto': standard deviation of the tip measurement noise [m]",
+            0.0, 1.0)),
+    }
+
+
+@functools.lru_cache(maxsize=4)
+def _nominal_prior(tip_amplitude_m: float, input_amplitude_v: float,
+                   tip_noise_std_m: float) -> BeamPrior:
+    return BeamPrior.from_model(galerkin_model(NOMINAL_MODES, BeamSetup()), tip_amplitude_m,
+                                input_amplitude_v, tip_noise_std_m, NOMINAL_MODES)
+
+
+def check_profile(values: dict[str, Any]) -> str:
+    """The profile named by ``values``; ValueError naming the parameter if unknown."""
+    profile = str(values['gains_profile'])
+    if profile not in PROFILES:
+        raise ValueError(f"parameter 'gains_profile': choose one of {list(PROFILES)}, got "
+                         f'{profile!r}')
+    return profile
+
+
+def prior_from_values(values: dict[str, Any], first_input_gain: float = 0.0) -> BeamPrior:
+    """The prior the ``prior_*`` values describe (the nominal model's when the frequency
+    is 0, with its damping ratios replaced by ``prior_damping_ratio`` when that is set)."""
+    amplitude = float(values['prior_tip_amplitude_m'])
+    voltage = float(values['prior_input_amplitude_v'])
+    noise = float(values['prior_tip_noise_std_m'])
+    damping = float(values['prior_damping_ratio'])
+    frequency = float(values['prior_first_mode_rad_s'])
+    try:
+        if frequency > 0.0:
+            return BeamPrior.from_frequency(frequency, amplitude, voltage, noise, damping,
+                                            first_input_gain, NOMINAL_MODES)
+        nominal = _nominal_prior(amplitude, voltage, noise)
+    except ValueError as error:
+        raise ValueError(f"prior_* parameters: {error}") from None
+    if damping > 0.0:
+        ratio = damping / nominal.damping_ratio[0]
+        return BeamPrior(nominal.natural_frequency_rad_s,
+                         tuple(min(0.9, z * ratio) for z in nominal.damping_ratio),
+                         nominal.input_gain, amplitude, voltage, noise, nominal.source)
+    return nominal

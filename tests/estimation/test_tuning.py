@@ -1,0 +1,140 @@
+"""Estimator gains from a prior (beam_estimation.tuning) and the nodes' gains profiles.
+
+The acceptance of issue 12: on three beams that are not the thesis's, with 0.2 micro-strain
+gauge noise carried to the tip, at 800 Hz and 2 kHz, gains from the prior and no hand
+tuning: the one-mode chain after a free release within 0.5 % on omega1 and 10 % on zeta1
+at 5 s; the two-mode adaptive law under a 20 V, 7 Hz square wave within 1 % on omega1,
+omega2 and 15 % on zeta1, zeta2 at 10 s. Truth: the plant model's own modal parameters.
+"""
+
+import math
+
+from beam_bringup import tuning_study as study
+from beam_plant.galerkin import galerkin_model
+from beam_plant.properties import BeamSetup
+import numpy as np
+import pytest
+
+from beam_estimation import (
+    differentiator_node,
+    multi_mode_node,
+    one_mode_node,
+    unknown_dynamics_node,
+)
+from beam_estimation.one_mode import OneModeGains
+from beam_estimation.tuning import (
+    BeamPrior,
+    multi_mode_gains,
+    one_mode_gains,
+    tip_acceleration_bound,
+)
+
+
+def defaults(parameters, **changes):
+    return dict({name: value for name, (value, _) in parameters.items()}, **changes)
+
+
+@pytest.mark.parametrize('kind', ['model', 'rough'])
+def test_acceptance_on_three_non_thesis_beams(kind):
+    rows = [row for row in study.study_rows(('model', 'rough')) if row.prior == kind]
+    assert len(rows) == 3 * 2 * 2
+    for row in rows:
+        limits = study.ONE_MODE_LIMITS if row.method == 'one-mode' else study.MULTI_MODE_LIMITS
+        assert len(row.errors) == len(limits)
+        for error, limit in zip(row.errors, limits):
+            assert abs(error) <= limit, row
+        assert row.passes and math.isfinite(row.converged_s)
+
+
+def test_the_thesis_gains_fail_on_the_aluminium_beam():
+    """What issue 12 reports: the thesis's gains lose zeta1 (one mode) and omega2 (two)."""
+    one = study.one_mode_row('aluminium_300x2', 800.0, 'thesis')
+    two = study.multi_mode_row('aluminium_300x2', 800.0, 'thesis')
+    assert abs(one.errors[0]) < 0.005 and abs(one.errors[1]) > 0.3
+    assert abs(two.errors[1]) > 0.1
+
+
+def test_study_truth_uses_the_estimators_normalisation():
+    """b_bar of the plant's modal parameters is in W_i(L) = 2 (-1)^i, the tip row's."""
+    model = study.plant('brass_250x1p5')
+    assert np.allclose(model.c[0, :study.PLANT_MODES], [-2.0, 2.0, -2.0, 2.0])
+    prior = BeamPrior.from_model(model)
+    assert prior.tip_mode_shape_values == (-2.0, 2.0, -2.0)
+
+
+def test_rules_on_the_thesis_beam_come_close_to_the_thesis_choices():
+    prior = BeamPrior.from_model(galerkin_model(3, BeamSetup()), 0.01, 0.1)
+    pole, gains, settings = multi_mode_gains(prior, 2, 1e-4).value
+    assert pole == pytest.approx(100.0, rel=0.05)                 # Section 4.4.1: 100 rad/s
+    assert gains.adaptation_gain == pytest.approx(80.0, rel=0.1)   # Gamma = 80
+    assert settings.tip_mode_shape_values == (-2.0, 2.0)
+
+
+def test_differentiator_bound_rule():
+    prior = BeamPrior((100.0,), (0.01,), (3.0,), tip_amplitude_m=0.02, input_amplitude_v=5.0,
+                      tip_noise_std_m=1e-6)
+    bound, reason = tip_acceleration_bound(prior, 1e-3)
+    expected = 2.0 * (0.02 * 100.0 ** 2 + 2 * 5.0 * 2.0 * 3.0 + math.sqrt(6.0) * 1e-6 / 1e-6)
+    assert bound == pytest.approx(expected)
+    assert 'lipschitz_bound' in reason
+
+
+def test_one_mode_rules_follow_the_prior():
+    prior = BeamPrior.from_frequency(200.0, 0.01, damping_ratio=0.02)
+    gains, settings = one_mode_gains(prior, 1e-3).value
+    assert gains.filter_time_constant_s == pytest.approx(1 / 200.0)
+    assert gains.forgetting_rate_per_s == pytest.approx(0.02 * 200.0 / 5.0)
+    assert settings.lipschitz_bound == pytest.approx(2 * 0.01 * 200.0 ** 2)
+    # kf never below 4 samples
+    assert one_mode_gains(prior, 0.01).value[0].filter_time_constant_s == pytest.approx(0.04)
+
+
+def test_prior_validation_names_the_field():
+    with pytest.raises(ValueError, match='natural_frequency'):
+        BeamPrior((0.0,), (0.01,), (0.0,))
+    with pytest.raises(ValueError, match='tip_amplitude_m'):
+        BeamPrior((10.0,), (0.01,), (0.0,), tip_amplitude_m=0.0)
+    with pytest.raises(ValueError, match='needs 2'):
+        multi_mode_gains(BeamPrior((10.0,), (0.01,), (0.0,)), 2, 1e-3)
+
+
+def test_thesis_profile_keeps_the_previous_node_defaults():
+    gains, settings, why = one_mode_node.chain_settings(
+        1 / 800, defaults(one_mode_node.PARAMETERS, gains_profile='thesis'))
+    assert gains == OneModeGains() and settings.lipschitz_bound == 100.0
+    assert why.startswith('thesis profile')
+    estimators = multi_mode_node.make_multi_mode(
+        1 / 800, defaults(multi_mode_node.PARAMETERS, gains_profile='thesis'))
+    estimator = estimators.estimators['adaptive']
+    assert estimator.filter_pole_rad_s == 100.0
+    assert estimator.settings.forgetting_rate_per_s == 0.01
+    assert differentiator_node.make_differentiator(1 / 800, defaults(
+        differentiator_node.PARAMETERS, gains_profile='thesis')).lipschitz_bound == 50.0
+
+
+def test_unknown_dynamics_bound_is_on_the_tip_and_divided_by_w1():
+    values = defaults(unknown_dynamics_node.PARAMETERS, gains_profile='thesis')
+    chain = unknown_dynamics_node.make_unknown_dynamics_chain(1 / 800, values)
+    assert chain.velocity._levant.lipschitz_bound == pytest.approx(100.0)   # 200 / |W1|
+    values = dict(values, lipschitz_bound=30.0, tip_mode_shape=-3.0)
+    chain = unknown_dynamics_node.make_unknown_dynamics_chain(1 / 800, values)
+    assert chain.velocity._levant.lipschitz_bound == pytest.approx(10.0)
+
+
+def test_given_parameters_override_the_profile_and_are_named():
+    values = defaults(one_mode_node.PARAMETERS, prior_first_mode_rad_s=114.0,
+                      gamma_theta2=5.0, lipschitz_bound=77.0)
+    gains, settings, why = one_mode_node.chain_settings(1 / 800, values)
+    assert gains.adaptation_gain[1] == 5.0 and settings.lipschitz_bound == 77.0
+    assert gains.filter_time_constant_s == pytest.approx(1 / 114.0)
+    assert 'given: gamma_theta2, lipschitz_bound' in why
+    with pytest.raises(ValueError, match="'gains_profile'"):
+        one_mode_node.make_chain(1 / 800, dict(values, gains_profile='magic'))
+
+
+def test_auto_profile_by_default_on_every_node():
+    for module in (one_mode_node, multi_mode_node, differentiator_node,
+                   unknown_dynamics_node):
+        assert module.PARAMETERS['gains_profile'][0] == 'auto'
+    _, why = multi_mode_node._make_multi_mode(1 / 800, defaults(multi_mode_node.PARAMETERS))
+    assert why.startswith('auto profile from nominal model')
