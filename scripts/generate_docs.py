@@ -114,6 +114,12 @@ def ch3_results_table() -> str:
     return '```text\n' + one_mode_study.report() + '\n```'
 
 
+def tuning_results_table() -> str:
+    """Estimators tuned from a prior on three non-thesis beams: beam_bringup.tuning_study."""
+    from beam_bringup import tuning_study
+    return tuning_study.markdown_table(tuning_study.study_rows())
+
+
 def plant_figures_table() -> str:
     """The beam models' checks (frequencies, convergence, reduction): plant_study."""
     from beam_bringup import plant_study
@@ -214,6 +220,7 @@ SECTIONS: dict[str, Section] = {
     'table41-results': Section('estimation.md', table41_results_table, cheap=False),
     'ch3-results': Section('estimation.md', ch3_results_table, cheap=False),
     'plant-figures': Section('models.md', plant_figures_table, cheap=False),
+    'tuning-results': Section('estimation-tuning.md', tuning_results_table, cheap=False),
     'benchmarks': Section('benchmarks.md', benchmark_page_block, cheap=True),
 }
 

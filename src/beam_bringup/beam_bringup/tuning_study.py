@@ -166,7 +166,7 @@ def one_mode_chain(name: str, rate_hz: float, kind: str) -> OneModeChain:
         return OneModeChain(tau, b11, DifferentiatorSettings(THESIS_TIP_LIPSCHITZ), OneModeGains())
     beam_prior = prior(name, kind, 0.0)
     derived = one_mode_gains(beam_prior, tau)
-    gains, differentiator = derived.value  # type: ignore[misc]
+    gains, differentiator = derived.value
     # The known input gain of the one-mode model is the nominal model's (u = 0 here anyway).
     b11 = float(plant(name).modal_parameters().input_gain[0])
     return OneModeChain(tau, b11, differentiator, gains)
@@ -192,7 +192,7 @@ def multi_mode_estimator(name: str, rate_hz: float, kind: str) -> MultiModeEstim
         return MultiModeEstimator(2, tau, THESIS_FILTER_POLE_RAD_S, 'adaptive',
                                   thesis_gains('adaptive', 2), EstimatorSettings())
     derived = multi_mode_gains(prior(name, kind, SQUARE_AMPLITUDE_V), 2, tau)
-    pole, gains, settings = derived.value  # type: ignore[misc]
+    pole, gains, settings = derived.value
     return MultiModeEstimator(2, tau, pole, 'adaptive', gains, settings)
 
 
@@ -235,10 +235,9 @@ def markdown_table(rows: tuple[StudyRow, ...]) -> str:
              'converged [s] | within limits |',
              '|---|---|---|---|---|---|---|---|---|---|']
     for row in rows:
+        cells: tuple[float, ...] = row.errors
         if row.method == 'one-mode':
             cells = (row.errors[0], math.nan, row.errors[1], math.nan)
-        else:
-            cells = row.errors
         text = ' | '.join('' if (math.isnan(v) and row.method == 'one-mode' and i in (1, 3))
                           else ('invalid' if math.isnan(v) else f'{100 * v:+.2f} %')
                           for i, v in enumerate(cells))

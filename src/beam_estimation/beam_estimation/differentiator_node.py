@@ -45,7 +45,7 @@ def differentiator_bound(sample_period_s: float, values: dict[str, Any]) -> tupl
             f'thesis profile: lipschitz_bound {THESIS_DIFFERENTIATOR_LIPSCHITZ:g} m/s^2')
     prior = prior_from_values(values)
     derived = differentiator_settings(prior, sample_period_s)
-    return derived.value.lipschitz_bound, (  # type: ignore[attr-defined]
+    return derived.value.lipschitz_bound, (
         f'auto profile from {prior.source}: {derived.summary()}')
 
 

@@ -75,7 +75,7 @@ def prior_from_values(values: dict[str, Any], first_input_gain: float = 0.0) -> 
                                             first_input_gain, NOMINAL_MODES)
         nominal = _nominal_prior(amplitude, voltage, noise)
     except ValueError as error:
-        raise ValueError(f"prior_* parameters: {error}") from None
+        raise ValueError(f'prior_* parameters: {error}') from None
     if damping > 0.0:
         ratio = damping / nominal.damping_ratio[0]
         return BeamPrior(nominal.natural_frequency_rad_s,

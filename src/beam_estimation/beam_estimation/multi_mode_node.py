@@ -130,7 +130,7 @@ def profile_settings(sample_period_s: float, values: dict[str, Any]
                 'thesis profile: lambda 100 rad/s, l 0.01 1/s, the gains of Sec. 4.4')
     prior = prior_from_values(values)
     derived = multi_mode_gains(prior, int(values['n_modes']), sample_period_s)
-    pole, gains, settings = derived.value  # type: ignore[misc]
+    pole, gains, settings = derived.value
     return (pole, settings.forgetting_rate_per_s, gains,
             f'auto profile from {prior.source}: {derived.summary()} (gradient and ls keep '
             "the thesis's gains)")

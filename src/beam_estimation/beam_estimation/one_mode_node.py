@@ -75,7 +75,7 @@ def chain_settings(sample_period_s: float, values: dict[str, Any]
     else:
         prior = prior_from_values(values, float(values['model_input_gain']))
         derived = one_mode_gains(prior, sample_period_s)
-        base, settings = derived.value  # type: ignore[misc]
+        base, settings = derived.value
         bound = settings.lipschitz_bound
         why = f'auto profile from {prior.source}: {derived.summary()}'
     given = []

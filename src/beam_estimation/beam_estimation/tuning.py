@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Generic, TypeVar
 
 from beam_msgs_py.checks import nonnegative_number, positive_number
 from beam_plant.galerkin import cantilever_roots
@@ -158,11 +159,14 @@ class BeamPrior:
                    f'first mode {first_mode_rad_s:g} rad/s (cantilever ratios)')
 
 
+T = TypeVar('T')
+
+
 @dataclass(frozen=True)
-class Derived:
+class Derived(Generic[T]):
     """Gains with the one-line rule behind each (``reasons``)."""
 
-    value: object
+    value: T
     reasons: tuple[str, ...]
 
     def summary(self) -> str:
@@ -192,13 +196,15 @@ def tip_acceleration_bound(prior: BeamPrior, sample_period_s: float,
                    f'{prior.tip_noise_std_m:g} m')
 
 
-def differentiator_settings(prior: BeamPrior, sample_period_s: float) -> Derived:
+def differentiator_settings(prior: BeamPrior, sample_period_s: float
+                            ) -> Derived[DifferentiatorSettings]:
     """The differentiator of the measured tip: its bound by :func:`tip_acceleration_bound`."""
     bound, reason = tip_acceleration_bound(prior, sample_period_s)
     return Derived(DifferentiatorSettings(lipschitz_bound=bound), (reason,))
 
 
-def one_mode_gains(prior: BeamPrior, sample_period_s: float) -> Derived:
+def one_mode_gains(prior: BeamPrior, sample_period_s: float
+                   ) -> Derived[tuple[OneModeGains, DifferentiatorSettings]]:
     """(OneModeGains, DifferentiatorSettings) of the one-mode chain from the prior.
 
     - kf = max(1/omega1, 4 tau): the filters (3.5) cut at the first mode;
@@ -235,7 +241,8 @@ def one_mode_gains(prior: BeamPrior, sample_period_s: float) -> Derived:
         f'freeze below {gains.excitation_threshold:.3g} = 1e-6 expected M22', reason))
 
 
-def multi_mode_gains(prior: BeamPrior, n_modes: int, sample_period_s: float) -> Derived:
+def multi_mode_gains(prior: BeamPrior, n_modes: int, sample_period_s: float
+                     ) -> Derived[tuple[float, AdaptiveGains, EstimatorSettings]]:
     """(filter pole [rad/s], AdaptiveGains, EstimatorSettings) of the n-mode adaptive law.
 
     - lambda = min(sqrt(omega1 omega_n), 2 pi f_s / 25): the filter 1/Lambda sits between
