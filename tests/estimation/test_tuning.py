@@ -138,3 +138,25 @@ def test_auto_profile_by_default_on_every_node():
         assert module.PARAMETERS['gains_profile'][0] == 'auto'
     _, why = multi_mode_node._make_multi_mode(1 / 800, defaults(multi_mode_node.PARAMETERS))
     assert why.startswith('auto profile from nominal model')
+
+
+def test_nodes_record_the_gains_they_log(ros_context):
+    from rclpy.parameter import Parameter
+
+    from beam_estimation.differentiator_node import DifferentiatorNode
+    from beam_estimation.multi_mode_node import MultiModeEstimatorNode
+    from beam_estimation.one_mode_node import OneModeEstimatorNode
+    from beam_estimation.unknown_dynamics_node import UnknownDynamicsEstimatorNode
+
+    rate = [Parameter('sample_rate_hz', value=800.0)]
+    cases = ((OneModeEstimatorNode, 'one-mode estimator', 'auto'),
+             (MultiModeEstimatorNode, 'multi-mode estimator', 'thesis'),
+             (DifferentiatorNode, 'differentiator', 'auto'),
+             (UnknownDynamicsEstimatorNode, 'unknown-dynamics differentiator', 'thesis'))
+    for factory, estimator, profile in cases:
+        node = factory(context=ros_context, parameter_overrides=rate + [
+            Parameter('gains_profile', value=profile)])
+        try:
+            assert node._gains_logged[estimator].startswith(f'{profile} profile')
+        finally:
+            node.destroy_node()
