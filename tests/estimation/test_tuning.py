@@ -34,10 +34,11 @@ def defaults(parameters, **changes):
     return dict({name: value for name, (value, _) in parameters.items()}, **changes)
 
 
-@pytest.mark.parametrize('kind', ['model', 'rough'])
+@pytest.mark.parametrize('kind', ['model', 'rough', 'spectral'])
 def test_acceptance_on_three_non_thesis_beams(kind):
-    rows = [row for row in study.study_rows(('model', 'rough')) if row.prior == kind]
-    assert len(rows) == 3 * 2 * 2
+    rows = [row for row in study.study_rows(('model', 'rough', 'spectral'))
+            if row.prior == kind]
+    assert len(rows) == 3 * 2 * (1 if kind == 'spectral' else 2)
     for row in rows:
         limits = study.ONE_MODE_LIMITS if row.method == 'one-mode' else study.MULTI_MODE_LIMITS
         assert len(row.errors) == len(limits)
@@ -68,6 +69,19 @@ def test_rules_on_the_thesis_beam_come_close_to_the_thesis_choices():
     assert pole == pytest.approx(100.0, rel=0.05)                 # Section 4.4.1: 100 rad/s
     assert gains.adaptation_gain == pytest.approx(80.0, rel=0.1)   # Gamma = 80
     assert settings.tip_mode_shape_values == (-2.0, 2.0)
+
+
+def test_spectral_prior_of_a_free_response():
+    rate = 800.0
+    t = np.arange(800) / rate
+    y = 0.01 * np.exp(-0.5 * t) * np.cos(100.0 * t)
+    noisy = y + 1e-5 * np.random.default_rng(3).standard_normal(t.size)
+    prior = BeamPrior.from_free_response(noisy, 1 / rate)
+    assert prior.natural_frequency_rad_s[0] == pytest.approx(100.0, rel=2e-3)
+    assert prior.tip_noise_std_m == pytest.approx(1e-5, rel=0.1)
+    assert prior.tip_amplitude_m == pytest.approx(0.01, rel=0.01)
+    with pytest.raises(ValueError, match='tip_m'):
+        BeamPrior.from_free_response(y[:10], 1 / rate)
 
 
 def test_differentiator_bound_rule():

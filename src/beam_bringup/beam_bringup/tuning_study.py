@@ -3,7 +3,9 @@
 Each beam is simulated by beam_plant's four-mode Galerkin model with sensor noise; the
 estimators run offline through their ``batch`` (the code the nodes run), with gains from
 :mod:`beam_estimation.tuning` and no hand tuning. Two priors: the beam's nominal model
-(``model``) and a rough first-mode frequency 10 % high with nothing else known (``rough``).
+(``model``), a rough first-mode frequency 10 % high with nothing else known (``rough``),
+and, for the free release, a spectral estimate from the first second of the samples
+(``spectral``).
 The thesis's gains (``thesis``) are run beside them for comparison. The truth is the plant
 model's own modal parameters. ``python -m beam_bringup.tuning_study`` prints the table;
 scripts/generate_docs.py writes it into docs/estimation-tuning.md.
@@ -64,7 +66,12 @@ ONE_MODE_LIMITS = (0.005, 0.10)
 MULTI_MODE_LIMITS = (0.01, 0.01, 0.15, 0.15)
 """Acceptance: |omega1|, |omega2|, |zeta1|, |zeta2| relative errors after 10 s."""
 
-PRIORS = ('model', 'rough', 'thesis')
+SPECTRAL_WINDOW_S = 1.0
+"""The spectral prior reads the first second of the release."""
+
+PRIORS = ('model', 'rough', 'spectral', 'thesis')
+"""'spectral' applies to the free release only (under the square wave the spectrum's peak is
+the excitation's)."""
 
 
 def beam_setup(name: str) -> BeamSetup:
@@ -158,13 +165,19 @@ def converged_time(t: NDArray[np.float64], errors: NDArray[np.float64],
     return float(t[outside[-1] + 1]) if outside.size else float(t[0])
 
 
-def one_mode_chain(name: str, rate_hz: float, kind: str) -> OneModeChain:
-    """The chain with the gains of the prior ``kind`` (or the thesis's)."""
+def one_mode_chain(name: str, rate_hz: float, kind: str,
+                   samples: NDArray[np.float64] | None = None) -> OneModeChain:
+    """The chain with the gains of the prior ``kind`` (or the thesis's); ``samples`` (the
+    first ones of the run) for the spectral prior."""
     tau = 1.0 / rate_hz
     if kind == 'thesis':
         b11 = float(plant(name).modal_parameters().input_gain[0])
         return OneModeChain(tau, b11, DifferentiatorSettings(THESIS_TIP_LIPSCHITZ), OneModeGains())
-    beam_prior = prior(name, kind, 0.0)
+    if kind == 'spectral':
+        assert samples is not None
+        beam_prior = BeamPrior.from_free_response(samples, tau)
+    else:
+        beam_prior = prior(name, kind, 0.0)
     derived = one_mode_gains(beam_prior, tau)
     gains, differentiator = derived.value
     # The known input gain of the one-mode model is the nominal model's (u = 0 here anyway).
@@ -176,7 +189,8 @@ def one_mode_row(name: str, rate_hz: float, kind: str, seed: int = 1) -> StudyRo
     """Free release from 0.01 m, 5 s, u = 0."""
     count = int(round(ONE_MODE_DURATION_S * rate_hz)) + 1
     y = measured_tip(name, rate_hz, np.zeros(count), RELEASE_M, seed)
-    out = one_mode_chain(name, rate_hz, kind).batch(y, 0.0)
+    window = y[:int(round(SPECTRAL_WINDOW_S * rate_hz))]
+    out = one_mode_chain(name, rate_hz, kind, window).batch(y, 0.0)
     modal = plant(name).modal_parameters()
     truth = np.array([modal.natural_frequency[0], modal.damping_ratio[0]])
     errors = out[:, 4:6] / truth - 1.0
@@ -225,7 +239,8 @@ def study_rows(priors: tuple[str, ...] = PRIORS) -> tuple[StudyRow, ...]:
             for kind in priors:
                 rows.append(one_mode_row(name, rate, kind))
             for kind in priors:
-                rows.append(multi_mode_row(name, rate, kind))
+                if kind != 'spectral':
+                    rows.append(multi_mode_row(name, rate, kind))
     return tuple(rows)
 
 

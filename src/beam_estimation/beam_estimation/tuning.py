@@ -20,6 +20,7 @@ from beam_msgs_py.checks import nonnegative_number, positive_number
 from beam_plant.galerkin import cantilever_roots
 from beam_plant.model import LinearBeamModel
 import numpy as np
+from numpy.typing import ArrayLike
 
 from beam_estimation.differentiator import DifferentiatorSettings
 from beam_estimation.multi_mode.gains import AdaptiveGains, EstimatorSettings
@@ -157,6 +158,34 @@ class BeamPrior:
         gains = (float(first_input_gain),) + (0.0,) * (modes - 1)
         return cls(omega, zeta, gains, tip_amplitude_m, input_amplitude_v, tip_noise_std_m,
                    f'first mode {first_mode_rad_s:g} rad/s (cantilever ratios)')
+
+    @classmethod
+    def from_free_response(cls, tip_m: ArrayLike, sample_period_s: float,
+                           modes: int = 3) -> BeamPrior:
+        """A spectral estimate from the first samples of a free vibration (u = 0).
+
+        omega1: the peak of the Hann-windowed amplitude spectrum of y (mean removed), refined
+        by a parabola through the log magnitudes of the three bins around it; the higher
+        modes as :meth:`from_frequency`. A: max |y|. sigma: the median absolute fourth
+        difference / (0.6745 sqrt(70)) (white noise has var(Delta^4 y) = 70 sigma^2; a mode
+        below f_s / 10 contributes less than (omega tau)^4 of its amplitude).
+        """
+        tau = positive_number('sample_period_s', sample_period_s)
+        y = np.asarray(tip_m, dtype=float).reshape(-1)
+        if y.size < 64 or not np.all(np.isfinite(y)):
+            raise ValueError(f'tip_m needs at least 64 finite samples, got {y.size}')
+        padded = 8 * int(2 ** math.ceil(math.log2(y.size)))
+        spectrum = np.abs(np.fft.rfft((y - y.mean()) * np.hanning(y.size), padded))
+        k = int(np.argmax(spectrum[1:-1])) + 1
+        left, mid, right = np.log(spectrum[k - 1:k + 2] + 1e-300)
+        curvature = left - 2.0 * mid + right
+        offset = 0.5 * (left - right) / curvature if curvature < 0.0 else 0.0
+        omega1 = 2.0 * math.pi * (k + offset) / (padded * tau)
+        noise = float(np.median(np.abs(np.diff(y, 4)))) / (0.6745 * math.sqrt(70.0))
+        prior = cls.from_frequency(omega1, float(np.max(np.abs(y))), 0.0, noise, modes=modes)
+        return BeamPrior(prior.natural_frequency_rad_s, prior.damping_ratio,
+                         prior.input_gain, prior.tip_amplitude_m, 0.0, noise,
+                         f'spectrum of {y.size} samples: first mode {omega1:.4g} rad/s')
 
 
 T = TypeVar('T')
