@@ -63,7 +63,9 @@ def check_profile(values: dict[str, Any]) -> str:
 
 def prior_from_values(values: dict[str, Any], first_input_gain: float = 0.0) -> BeamPrior:
     """The prior the ``prior_*`` values describe (the nominal model's when the frequency
-    is 0, with its damping ratios replaced by ``prior_damping_ratio`` when that is set)."""
+    is 0, with its damping ratios scaled to ``prior_damping_ratio`` when that is set).
+    ``first_input_gain``, when nonzero, is the b_bar_1 the node itself uses (the one-mode
+    node's ``model_input_gain``) and replaces the prior's."""
     amplitude = float(values['prior_tip_amplitude_m'])
     voltage = float(values['prior_input_amplitude_v'])
     noise = float(values['prior_tip_noise_std_m'])
@@ -76,9 +78,11 @@ def prior_from_values(values: dict[str, Any], first_input_gain: float = 0.0) -> 
         nominal = _nominal_prior(amplitude, voltage, noise)
     except ValueError as error:
         raise ValueError(f'prior_* parameters: {error}') from None
+    zeta = nominal.damping_ratio
     if damping > 0.0:
-        ratio = damping / nominal.damping_ratio[0]
-        return BeamPrior(nominal.natural_frequency_rad_s,
-                         tuple(min(0.9, z * ratio) for z in nominal.damping_ratio),
-                         nominal.input_gain, amplitude, voltage, noise, nominal.source)
-    return nominal
+        zeta = tuple(min(0.9, z * damping / nominal.damping_ratio[0]) for z in zeta)
+    gains = nominal.input_gain
+    if first_input_gain != 0.0:
+        gains = (float(first_input_gain),) + gains[1:]
+    return BeamPrior(nominal.natural_frequency_rad_s, zeta, gains, amplitude, voltage, noise,
+                     nominal.source)
