@@ -9,8 +9,9 @@ chain sample by sample; the node only schedules it, and offline code reuses it d
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, replace
 import math
+import os
 
 from beam_msgs_py.checks import (
     integer_in_range,
@@ -21,23 +22,39 @@ from beam_msgs_py.checks import (
 import numpy as np
 from numpy.typing import NDArray
 
+from beam_plant.beam_file import (
+    BeamFile,
+    BeamFileError,
+    DEFAULT_BEAM_FILE,
+    load_beam_file,
+    resolve,
+)
 from beam_plant.finite_difference import finite_difference_model
 from beam_plant.galerkin import galerkin_model, MAX_MODES
 from beam_plant.model import LinearBeamModel
 from beam_plant.presets import make_preset, PRESETS
-from beam_plant.properties import (
-    BeamProperties,
-    BeamSetup,
-    FluidProperties,
-    PiezoPatch,
-    StrainGauge,
-)
+from beam_plant.properties import BeamSetup
 from beam_plant.reduction import balanced_truncation
 from beam_plant.sensors import ActuatorChain, SensorChain
 from beam_plant.simulation import ExactSimulator
+from beam_plant.validity import LinearRangeGuard
 
 PHYSICAL_MODELS = ('galerkin', 'fd', 'reduced')
 RELEASE_SHAPES = ('static', 'thesis')
+
+FROM_BEAM_FILE = -1.0
+"""Value of a beam-override setting that means "take it from the beam file"."""
+
+BEAM_OVERRIDES = {
+    # setting: (section of BeamSetup, its field, the beam file's key)
+    'patch_start_m': ('piezo', 'start_m', 'patch.start_m'),
+    'patch_end_m': ('piezo', 'end_m', 'patch.end_m'),
+    'gauge_position_m': ('gauge', 'position_m', 'gauge.position_m'),
+    'added_mass_coefficient': ('fluid', 'added_mass_coefficient', 'fluid.added_mass_coefficient'),
+    'fluid_gap_m': ('fluid', 'gap_m', 'fluid.gap_m'),
+    'submerged_length_m': ('fluid', 'submerged_length_m', 'fluid.submerged_length_m'),
+}
+"""Settings that override a value of the beam file when given (not FROM_BEAM_FILE)."""
 
 
 class PlantConfigError(ValueError):
@@ -54,9 +71,14 @@ class PlantConfig:
 
     Attributes
     ----------
+    beam_file : str
+        The beam: a path to a beam file or the name of a shipped one (docs/beam-files.md);
+        default the thesis beam. The physical models are built from it and positions are
+        validated against its length L.
     model : str
         'galerkin', 'fd', 'reduced' (balanced truncation of 'fd'), or a preset name
-        (see :data:`beam_plant.presets.PRESETS`).
+        (see :data:`beam_plant.presets.PRESETS`). A preset is a published model of the
+        thesis beam: it is refused with any other beam file or a beam override.
     modes : int
         Galerkin modes, 1..6.
     nodes : int
@@ -65,8 +87,13 @@ class PlantConfig:
         Order r of the balanced truncation, 1..2K.
     sample_rate_hz : float
         Sample rate f_s [Hz]; the period is 1/f_s.
+    patch_start_m, patch_end_m, gauge_position_m, added_mass_coefficient, fluid_gap_m, \
     submerged_length_m : float
-        Submersion depth from the free end [m], 0..L.
+        Overrides of the beam file's patch.start_m, patch.end_m, gauge.position_m,
+        fluid.added_mass_coefficient, fluid.gap_m and fluid.submerged_length_m (the
+        submersion depth from the free end, 0..L [m]). :data:`FROM_BEAM_FILE` (-1, the
+        default) takes the file's value; any other value replaces it
+        (:meth:`overrides` lists them, the node logs them).
     tip_release_m : float
         Initial tip displacement, released from rest at t = 0 [m].
     release_shape : str
@@ -79,21 +106,25 @@ class PlantConfig:
         applied-voltage channel: an unknown, matched force. Held over each sample period at
         its value at t_k. On a one-mode model it is the lumped force F_w = b1 d [m/s^2] of
         (5.3). All zero by default.
+    linear_range_tip_fraction : float
+        The validity guard counts samples whose true |tip| exceeds this fraction of L [-]
+        (the linear Euler-Bernoulli model assumes small deflections).
     """
 
+    beam_file: str = DEFAULT_BEAM_FILE
     model: str = 'galerkin'
     modes: int = 2
     nodes: int = 10
     reduced_order: int = 4
     sample_rate_hz: float = 800.0
-    submerged_length_m: float = 0.0
+    submerged_length_m: float = FROM_BEAM_FILE
     tip_release_m: float = 0.01
     release_shape: str = 'static'
-    patch_start_m: float = PiezoPatch.start_m
-    patch_end_m: float = PiezoPatch.end_m
-    gauge_position_m: float = StrainGauge.position_m
-    added_mass_coefficient: float = FluidProperties.added_mass_coefficient
-    fluid_gap_m: float = FluidProperties.gap_m
+    patch_start_m: float = FROM_BEAM_FILE
+    patch_end_m: float = FROM_BEAM_FILE
+    gauge_position_m: float = FROM_BEAM_FILE
+    added_mass_coefficient: float = FROM_BEAM_FILE
+    fluid_gap_m: float = FROM_BEAM_FILE
     tip_noise_std_m: float = 0.0
     strain_noise_std: float = 0.0
     tip_quantum_m: float = 0.0
@@ -106,21 +137,43 @@ class PlantConfig:
     disturbance_step_time_s: float = 0.0
     disturbance_sine_amplitude_v: float = 0.0
     disturbance_sine_frequency_hz: float = 0.0
+    linear_range_tip_fraction: float = 0.1
+    beam: BeamFile = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        try:
+            beam = _load(self.beam_file)
+        except BeamFileError as error:
+            raise PlantConfigError('beam_file', str(error)) from None
+        object.__setattr__(self, 'beam', beam)
         validate_config(self)
 
+    def overrides(self) -> dict[str, tuple[float, float]]:
+        """The beam overrides given: setting -> (the beam file's value, the value used)."""
+        given = {}
+        for name, (section, key, _) in BEAM_OVERRIDES.items():
+            value = getattr(self, name)
+            if value != FROM_BEAM_FILE:
+                given[name] = (getattr(getattr(self.beam.setup, section), key), value)
+        return given
+
     def setup(self) -> BeamSetup:
-        """The physical setup this configuration describes."""
-        return BeamSetup(
-            beam=BeamProperties(),
-            piezo=PiezoPatch(start_m=self.patch_start_m, end_m=self.patch_end_m),
-            gauge=StrainGauge(position_m=self.gauge_position_m),
-            fluid=FluidProperties(
-                submerged_length_m=self.submerged_length_m,
-                added_mass_coefficient=self.added_mass_coefficient,
-                gap_m=self.fluid_gap_m),
-        )
+        """The physical setup: the beam file's, with the overrides applied."""
+        setup = self.beam.setup
+        changes: dict[str, dict[str, float]] = {}
+        for name, (section, key, _) in BEAM_OVERRIDES.items():
+            value = getattr(self, name)
+            if value != FROM_BEAM_FILE:
+                changes.setdefault(section, {})[key] = float(value)
+        if not changes:
+            return setup
+        return replace(setup, **{section: replace(getattr(setup, section), **values)
+                                 for section, values in changes.items()})
+
+    @property
+    def length_m(self) -> float:
+        """L of the beam [m]."""
+        return self.beam.setup.beam.length
 
     @property
     def sample_period_s(self) -> float:
@@ -129,9 +182,27 @@ class PlantConfig:
 
     def replace(self, **changes: object) -> 'PlantConfig':
         """A copy with some settings changed (validated)."""
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
         values.update(changes)
         return PlantConfig(**values)  # type: ignore[arg-type]
+
+
+_CACHE: dict[tuple[str, int, int], BeamFile] = {}
+
+
+def _load(path_or_name: str) -> BeamFile:
+    """:func:`load_beam_file`, cached by path, modification time and size."""
+    path = resolve(path_or_name)
+    stat = os.stat(path)
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _CACHE:
+        _CACHE[key] = load_beam_file(path)
+    return _CACHE[key]
+
+
+def config_fields() -> list[str]:
+    """The settings of :class:`PlantConfig` (its init fields, the node's parameter names)."""
+    return [f.name for f in fields(PlantConfig) if f.init]
 
 
 def _named(name: str, check: Callable[..., object], value: object, *limits: object) -> None:
@@ -144,7 +215,7 @@ def _named(name: str, check: Callable[..., object], value: object, *limits: obje
 
 def validate_config(cfg: PlantConfig) -> None:
     """Raise :class:`PlantConfigError` naming the first invalid setting."""
-    length = BeamProperties().length
+    length = cfg.length_m
     _named('model', one_of, cfg.model, PHYSICAL_MODELS + tuple(PRESETS))
     _named('modes', integer_in_range, cfg.modes, 1, MAX_MODES)
     if cfg.nodes < 4:
@@ -152,22 +223,11 @@ def validate_config(cfg: PlantConfig) -> None:
     if cfg.model == 'reduced':
         _named('reduced_order', integer_in_range, cfg.reduced_order, 1, 2 * cfg.nodes)
     _named('sample_rate_hz', positive_number, cfg.sample_rate_hz)
-    if not 0.0 <= cfg.submerged_length_m <= length:
-        raise PlantConfigError(
-            'submerged_length_m', f'must lie in [0, L = {length}] m, got {cfg.submerged_length_m}')
+    _validate_overrides(cfg, length)
     if not (math.isfinite(cfg.tip_release_m) and abs(cfg.tip_release_m) <= 0.1):
         raise PlantConfigError(
             'tip_release_m', f'must be finite with |d| <= 0.1 m, got {cfg.tip_release_m}')
     _named('release_shape', one_of, cfg.release_shape, RELEASE_SHAPES)
-    if not 0.0 <= cfg.patch_start_m < cfg.patch_end_m <= length:
-        raise PlantConfigError(
-            'patch_start_m', f'need 0 <= patch_start_m < patch_end_m <= L = {length} m, got '
-            f'{cfg.patch_start_m}, {cfg.patch_end_m}')
-    if not 0.0 <= cfg.gauge_position_m < length:
-        raise PlantConfigError(
-            'gauge_position_m', f'must lie in [0, L = {length}) m, got {cfg.gauge_position_m}')
-    _named('added_mass_coefficient', nonnegative_number, cfg.added_mass_coefficient)
-    _named('fluid_gap_m', positive_number, cfg.fluid_gap_m)
     for name in ('tip_noise_std_m', 'strain_noise_std', 'tip_quantum_m', 'strain_quantum'):
         _named(name, nonnegative_number, getattr(cfg, name))
     _named('amplifier_gain', positive_number, cfg.amplifier_gain)
@@ -182,6 +242,47 @@ def validate_config(cfg: PlantConfig) -> None:
             raise PlantConfigError(name, f'must be finite with |d| <= 1e4 V, got {value}')
     for name in ('disturbance_step_time_s', 'disturbance_sine_frequency_hz'):
         _named(name, nonnegative_number, getattr(cfg, name))
+    _named('linear_range_tip_fraction', positive_number, cfg.linear_range_tip_fraction)
+    if cfg.model in PRESETS:
+        overridden = sorted(cfg.overrides())
+        if overridden:
+            raise PlantConfigError(
+                overridden[0], f'model {cfg.model!r} is a published model of the thesis beam '
+                f'(Bin Wang, PhD thesis, 2022): it takes no beam override, got '
+                f'{", ".join(overridden)}')
+        if cfg.beam.setup != BeamSetup():
+            raise PlantConfigError(
+                'beam_file', f'model {cfg.model!r} is a published model of the thesis beam '
+                f'(Bin Wang, PhD thesis, 2022), dry; beam file {cfg.beam_file!r} describes '
+                'another beam: use a physical model (galerkin, fd, reduced)')
+
+
+def _validate_overrides(cfg: PlantConfig, length: float) -> None:
+    """Each override is FROM_BEAM_FILE or a valid value; the combined setup is valid."""
+    for name in BEAM_OVERRIDES:
+        value = getattr(cfg, name)
+        if value == FROM_BEAM_FILE:
+            continue
+        check = positive_number if name == 'fluid_gap_m' else nonnegative_number
+        try:
+            check(name, value)
+        except ValueError as error:
+            raise PlantConfigError(
+                name, f'{error} (or {FROM_BEAM_FILE:g} = from the beam file)') from None
+    used = {name: used for name, (_, used) in cfg.overrides().items()}
+    start = used.get('patch_start_m', cfg.beam.setup.piezo.start_m)
+    end = used.get('patch_end_m', cfg.beam.setup.piezo.end_m)
+    if not 0.0 <= start < end <= length:
+        name = 'patch_start_m' if 'patch_start_m' in used else 'patch_end_m'
+        raise PlantConfigError(
+            name, f'need 0 <= patch start < patch end <= L = {length} m (beam file '
+            f'{cfg.beam_file!r}), got {start}, {end}')
+    for name, closed in (('gauge_position_m', False), ('submerged_length_m', True)):
+        if name in used and not (used[name] <= length if closed else used[name] < length):
+            bracket = ']' if closed else ')'
+            raise PlantConfigError(
+                name, f'must lie in [0, L = {length}{bracket} m (beam file '
+                f'{cfg.beam_file!r}), got {used[name]}')
 
 
 def disturbance_v(cfg: PlantConfig, time_s: float) -> float:
@@ -235,9 +336,19 @@ class PlantSimulation:
     """Sensor chain, exact discrete model and actuator chain, one sample at a time.
 
     Call :meth:`sample` for y_k, then :meth:`advance` with the command answering it.
+    :attr:`guard` counts the samples whose true outputs leave the linear range (limits from
+    ``cfg``: its ``linear_range_tip_fraction`` of L and the beam file's gauge range).
     """
 
     def __init__(self, cfg: PlantConfig, model: LinearBeamModel | None = None) -> None:
+        if model is not None:
+            ignored = sorted(cfg.overrides())
+            if cfg.beam_file != DEFAULT_BEAM_FILE:
+                ignored.insert(0, 'beam_file')
+            if ignored:
+                raise PlantConfigError(
+                    ignored[0], f'a model passed in is used as it is: the beam settings '
+                    f'{", ".join(ignored)} of the configuration would be ignored')
         self.config = cfg
         self.model = model if model is not None else build_model(cfg)
         self.simulator = ExactSimulator(self.model, cfg.sample_period_s)
@@ -249,12 +360,15 @@ class PlantSimulation:
         self.actuator = ActuatorChain(
             amplifier_gain=cfg.amplifier_gain, voltage_min_v=cfg.voltage_min_v,
             voltage_max_v=cfg.voltage_max_v)
+        self.guard = LinearRangeGuard(cfg.linear_range_tip_fraction * cfg.length_m,
+                                      cfg.beam.setup.gauge.max_strain)
         self.reset()
 
     def reset(self) -> None:
         """Back to t = 0 at the release state, with the noise generator re-seeded."""
         self.simulator.reset(self.model.release_state(self.config.tip_release_m))
         self.sensors.reset()
+        self.guard.reset()
         self.index = 0
         self.applied_voltage_v = 0.0
         self._sampled: PlantSample | None = None
@@ -268,6 +382,7 @@ class PlantSimulation:
         """y_k at t_k (the same object until :meth:`advance`)."""
         if self._sampled is None:
             true_outputs = self.simulator.output()
+            self.guard.step(true_outputs[0], true_outputs[1])
             measured_outputs = self.sensors.step(true_outputs)
             volts = self.applied_voltage_v
             self._sampled = PlantSample(

@@ -20,7 +20,6 @@ Run: ``ros2 run beam_plant plant --ros-args -p model:=fd -p nodes:=10`` or
 
 from __future__ import annotations
 
-from dataclasses import fields
 from functools import partial
 import gc
 import sys
@@ -49,9 +48,8 @@ from sensor_msgs.msg import JointState
 
 from beam_plant.latency import LatencyRecorder
 from beam_plant.model import LinearBeamModel
-from beam_plant.plant import PlantConfig, PlantConfigError, PlantSimulation
+from beam_plant.plant import config_fields, PlantConfig, PlantConfigError, PlantSimulation
 from beam_plant.plant_parameters import (  # noqa: F401 (re-exported for the docs tables)
-    LENGTH_M,
     parameter_table,
     PARAMETERS,
     RUNTIME_SETTINGS,
@@ -72,7 +70,7 @@ class PlantNode(Node):
         check_executor_name(str(self.get_parameter('executor').value))
         try:
             self.config = PlantConfig(**{
-                f.name: self.get_parameter(f.name).value for f in fields(PlantConfig)})
+                name: self.get_parameter(name).value for name in config_fields()})
         except PlantConfigError as error:
             raise PlantConfigError(error.parameter, str(error).split(': ', 1)[1]) from None
         self.duration_s = float(self.get_parameter('duration_s').value)
@@ -148,6 +146,16 @@ class PlantNode(Node):
                 self.lockstep_timeout_s, self.on_lockstep_timeout, clock=self._steady)
             self._timeout_timer.cancel()
         self._start_timer = self.create_timer(0.01, self.on_start_poll, clock=self._steady)
+        self._guard = self.simulation.guard
+        self._guard_quiet = True        # no sample beyond the linear range yet
+        self._guard_logged = 0
+        beam = self.config.beam
+        self.get_logger().info(
+            f'beam {beam.name!r} from {beam.path} (L = {self.config.length_m:g} m'
+            + (f'; {beam.source}' if beam.source else '') + ')')
+        for name, (from_file, used) in self.config.overrides().items():
+            self.get_logger().info(
+                f'{name} = {used:g} overrides the beam file\'s value {from_file:g}')
         modal = self.model.modal_parameters()
         self.get_logger().info(
             f'{self.model.name} ({self.model.order} states) built in {self.build_time_s:.3f} s; '
@@ -352,6 +360,8 @@ class PlantNode(Node):
         sample = sim.sample()
         stamp = sample.stamp_ns
         lockstep = self.mode == 'lockstep'
+        if self._guard_quiet and self._guard.total:
+            self._warn_linear_range(first=True)
         if not lockstep:
             # Realtime: the sample is due now, and its reply is only taken at the next spin,
             # so the measurement goes out first; the other topics cost the controller nothing.
@@ -424,17 +434,38 @@ class PlantNode(Node):
         """Counters and wall-clock rate as one line."""
         return self.scheduler.summary()
 
+    def _warn_linear_range(self, first: bool = False) -> None:
+        """Log the validity guard's counts: the first time at once, then throttled."""
+        guard = self._guard
+        text = (f'the linear model left its range: {guard.out_of_linear_range_samples} '
+                f'samples with |tip| > {guard.max_tip_m:g} m '
+                f'(linear_range_tip_fraction x L), {guard.strain_over_range_samples} with '
+                f'|strain| > {guard.max_strain:g} (the gauge range of the beam file)')
+        if first:
+            self._guard_quiet = False
+        if first or guard.total != self._guard_logged:
+            # The first call logs (and starts the throttle period), later ones at most 1/s.
+            self._log.warning('linear range', text)
+        self._guard_logged = guard.total
+
     def _publish_diagnostics(self, stamp_ns: int) -> None:
         problems = (self.counters['lockstep_timeouts'] + self.counters['deadline_misses']
                     + self.counters['rejected_commands'])
-        level = 0 if problems == 0 else 1
+        beyond = self._guard.total
+        messages = (['commands missing'] if problems else []) + (
+            ['linear range exceeded'] if beyond else [])
+        if beyond and not self._guard_quiet:
+            self._warn_linear_range()
+        level = 1 if messages else 0
         values: dict[str, object] = dict(self.counters)
+        values.update(self._guard.counts())
         wall, rate = self.wall_rate()
         values.update({'model': self.model.name, 'mode': self.mode,
+                       'beam': self.config.beam.name,
                        'sample_rate_hz': self.config.sample_rate_hz, 'done': self.done,
                        'wall_time_s': f'{wall:.3f}', 'steps_per_second': f'{rate:.1f}'})
         self._pub_diag.publish(contracts.diagnostics_message(
-            stamp_ns, 'beam_plant', level, 'ok' if level == 0 else 'commands missing', values))
+            stamp_ns, 'beam_plant', level, '; '.join(messages) or 'ok', values))
 
     def _publish_modal_parameters(self) -> None:
         modal = self.model.modal_parameters()

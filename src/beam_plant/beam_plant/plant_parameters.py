@@ -14,14 +14,25 @@ from beam_msgs_py.params import (
     text_descriptor,
 )
 from beam_msgs_py.static_executor import executor_parameter
+from rcl_interfaces.msg import ParameterDescriptor
 
+from beam_plant.beam_file import shipped_names
 from beam_plant.galerkin import MAX_MODES
-from beam_plant.plant import PlantConfig
+from beam_plant.plant import FROM_BEAM_FILE, PlantConfig
 from beam_plant.presets import PRESETS
-from beam_plant.properties import BeamProperties
 
-LENGTH_M = BeamProperties().length
-"""Beam length L [m], the upper bound of the positions and the submersion depth."""
+MAX_POSITION_M = 100.0
+"""Upper bound of the position descriptors [m]; the real bound, the beam file's L, is
+checked by :func:`beam_plant.plant.validate_config`."""
+
+_FROM_FILE = f'; {FROM_BEAM_FILE:g} = from the beam file'
+
+
+def _override(description: str, key: str, high: float) -> tuple[float, ParameterDescriptor]:
+    """A beam override: default FROM_BEAM_FILE, else replaces the beam file's ``key``."""
+    return (FROM_BEAM_FILE, float_descriptor(
+        f'{description}; overrides the beam file\'s {key} (logged){_FROM_FILE}',
+        FROM_BEAM_FILE, high))
 
 # Settings that may change while running; all others are structural (read-only).
 RUNTIME_SETTINGS = (
@@ -29,8 +40,12 @@ RUNTIME_SETTINGS = (
     'amplifier_gain', 'voltage_min_v', 'voltage_max_v')
 
 PARAMETERS: ParameterSpecs = {
+    'beam_file': (PlantConfig.beam_file, text_descriptor(
+        'The beam: path of a beam file (YAML, docs/beam-files.md) or a shipped name: '
+        + ', '.join(shipped_names()) + '; a bad file stops the node (exit code 2)')),
     'model': (PlantConfig.model, text_descriptor(
-        "Plant model: 'galerkin', 'fd', 'reduced' (balanced truncation of fd) or a preset: "
+        "Plant model: 'galerkin', 'fd', 'reduced' (balanced truncation of fd) or a preset "
+        '(a published model of the thesis beam, refused with another beam file): '
         + ', '.join(PRESETS))),
     'modes': (PlantConfig.modes, int_descriptor('Galerkin modes [-]', 1, MAX_MODES)),
     'nodes': (PlantConfig.nodes, int_descriptor(
@@ -39,23 +54,23 @@ PARAMETERS: ParameterSpecs = {
         'Balanced-truncation order r [-] (reduced)', 1, 4000)),
     'sample_rate_hz': (PlantConfig.sample_rate_hz, float_descriptor(
         'Sample rate f_s [Hz]', 1e-3, 1e6)),
-    'submerged_length_m': (PlantConfig.submerged_length_m, float_descriptor(
-        'Submersion depth from the free end [m]', 0.0, LENGTH_M)),
+    'submerged_length_m': _override(
+        'Submersion depth from the free end, 0..L [m]', 'fluid.submerged_length_m',
+        MAX_POSITION_M),
     'tip_release_m': (PlantConfig.tip_release_m, float_descriptor(
         'Initial tip displacement, released from rest [m]', -0.1, 0.1)),
     'release_shape': (PlantConfig.release_shape, text_descriptor(
         "Initial deflected shape: 'static' (tip-load shape) or 'thesis' ((2.113) collocation "
         'for galerkin, linear profile for fd)')),
-    'patch_start_m': (PlantConfig.patch_start_m, float_descriptor(
-        'Piezo patch start x_a [m]', 0.0, LENGTH_M)),
-    'patch_end_m': (PlantConfig.patch_end_m, float_descriptor(
-        'Piezo patch end x_b [m]', 0.0, LENGTH_M)),
-    'gauge_position_m': (PlantConfig.gauge_position_m, float_descriptor(
-        'Strain gauge position [m]', 0.0, LENGTH_M)),
-    'added_mass_coefficient': (PlantConfig.added_mass_coefficient, float_descriptor(
-        'Added-mass coefficient C_a of m_a = C_a rho_d A (2.58) [-]', 0.0, 1e4)),
-    'fluid_gap_m': (PlantConfig.fluid_gap_m, float_descriptor(
-        'Beam-to-wall gap w0 of the squeeze film (2.66) [m]', 1e-6, 10.0)),
+    'patch_start_m': _override('Piezo patch start x_a [m]', 'patch.start_m', MAX_POSITION_M),
+    'patch_end_m': _override('Piezo patch end x_b [m]', 'patch.end_m', MAX_POSITION_M),
+    'gauge_position_m': _override(
+        'Strain gauge position [m]', 'gauge.position_m', MAX_POSITION_M),
+    'added_mass_coefficient': _override(
+        'Added-mass coefficient C_a of m_a = C_a rho_d A (2.58) [-]',
+        'fluid.added_mass_coefficient', 1e4),
+    'fluid_gap_m': _override(
+        'Beam-to-wall gap w0 of the squeeze film (2.66) [m]', 'fluid.gap_m', 10.0),
     'tip_noise_std_m': (PlantConfig.tip_noise_std_m, float_descriptor(
         'Tip displacement noise std [m]', 0.0, 1.0)),
     'strain_noise_std': (PlantConfig.strain_noise_std, float_descriptor(
@@ -81,6 +96,9 @@ PARAMETERS: ParameterSpecs = {
         'Injected input disturbance: sine amplitude [V]', -1e4, 1e4)),
     'disturbance_sine_frequency_hz': (PlantConfig.disturbance_sine_frequency_hz, float_descriptor(
         'Injected input disturbance: sine frequency [Hz]', 0.0, 1e5)),
+    'linear_range_tip_fraction': (PlantConfig.linear_range_tip_fraction, float_descriptor(
+        'Validity guard: samples whose true |tip| exceeds this fraction of L are counted '
+        '(out_of_linear_range_samples in the diagnostics, WARN) and logged [-]', 1e-6, 10.0)),
     'mode': ('lockstep', text_descriptor("Scheduling: 'lockstep' or 'realtime'")),
     'realtime_scheduler': ('deadline', text_descriptor(
         "Realtime only: 'deadline' (sleep until each sample time, spin for the reply in "

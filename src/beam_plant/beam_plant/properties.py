@@ -120,9 +120,19 @@ class StrainGauge:
     ----------
     position_m : float
         x of the gauge from the clamp [m].
+    max_strain : float
+        Largest |strain| [-] the gauge reads linearly (the plant's validity guard counts
+        samples beyond it; the model itself does not use it). The default, 1e-3 (1000
+        microstrain), is a conservative linear range of a foil gauge and lies below the
+        yield strain of a mild steel (250 MPa / 193 GPa = 1.3e-3).
     """
 
     position_m: float = 0.09
+    max_strain: float = 1.0e-3
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_strain) and self.max_strain > 0.0):
+            raise ValueError(f'StrainGauge.max_strain must be > 0, got {self.max_strain}')
 
 
 SECTION_WIDTH_M = 0.08
