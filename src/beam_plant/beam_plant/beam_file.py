@@ -129,7 +129,7 @@ def load_beam_file(path_or_name: str | Path = DEFAULT_BEAM_FILE) -> BeamFile:
     path = resolve(path_or_name)
     source = str(path)
     try:
-        document = yaml.load(path.read_text(encoding='utf-8'), Loader=_Loader)  # noqa: S506
+        document = read_document(path)
     except (OSError, UnicodeDecodeError) as error:
         raise BeamFileError('beam_file', f'cannot read: {error}', source) from None
     except yaml.YAMLError as error:
@@ -139,6 +139,11 @@ def load_beam_file(path_or_name: str | Path = DEFAULT_BEAM_FILE) -> BeamFile:
         return _parse(document, source)
     except BeamFileError as error:
         raise BeamFileError(error.field, error.message, source) from None
+
+
+def read_document(path: str | Path) -> Any:
+    """The YAML of a beam file, unvalidated (YAML 1.2 floats, duplicate keys refused)."""
+    return yaml.load(Path(path).read_text(encoding='utf-8'), Loader=_Loader)  # noqa: S506
 
 
 def parse_beam_file(document: object, source: str = '<memory>') -> BeamFile:
@@ -305,7 +310,8 @@ def _parse(document: object, source: str) -> BeamFile:
     gauge = sections['gauge']
     position = _number(gauge, 'gauge', 'position_m', strict=False)
     if position >= length:
-        raise BeamFileError('gauge.position_m', f'{position:g} m must lie in [0, L = {length:g}) m')
+        raise BeamFileError('gauge.position_m',
+                            f'{position:g} m must lie in [0, L = {length:g}) m')
     max_strain = (_number(gauge, 'gauge', 'max_strain_m_per_m')
                   if 'max_strain_m_per_m' in gauge else StrainGauge.max_strain)
 

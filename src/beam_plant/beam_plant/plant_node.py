@@ -155,7 +155,7 @@ class PlantNode(Node):
             + (f'; {beam.source}' if beam.source else '') + ')')
         for name, (from_file, used) in self.config.overrides().items():
             self.get_logger().info(
-                f'{name} = {used:g} overrides the beam file\'s value {from_file:g}')
+                f"{name} = {used:g} overrides the beam file's value {from_file:g}")
         modal = self.model.modal_parameters()
         self.get_logger().info(
             f'{self.model.name} ({self.model.order} states) built in {self.build_time_s:.3f} s; '
@@ -396,7 +396,10 @@ class PlantNode(Node):
         latency = ''
         if self.latency_log_path:
             latency = f', {self.write_latency(self.latency_log_path)}'
-        self.get_logger().info(f'finished: {self.summary()}{latency}')
+        guard = ''
+        if self._guard.total:
+            guard = ', ' + ', '.join(f'{k} {v}' for k, v in self._guard.counts().items())
+        self.get_logger().info(f'finished: {self.summary()}{guard}{latency}')
 
     def wait_for_delivery(self, timeout_s: float = 5.0) -> bool:
         """Block (at most ``timeout_s``) until every subscriber has acknowledged everything

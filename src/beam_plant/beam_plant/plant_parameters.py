@@ -31,7 +31,7 @@ _FROM_FILE = f'; {FROM_BEAM_FILE:g} = from the beam file'
 def _override(description: str, key: str, high: float) -> tuple[float, ParameterDescriptor]:
     """A beam override: default FROM_BEAM_FILE, else replaces the beam file's ``key``."""
     return (FROM_BEAM_FILE, float_descriptor(
-        f'{description}; overrides the beam file\'s {key} (logged){_FROM_FILE}',
+        f"{description}; overrides the beam file's {key} (logged){_FROM_FILE}",
         FROM_BEAM_FILE, high))
 
 # Settings that may change while running; all others are structural (read-only).
