@@ -134,6 +134,9 @@ def test_colcon_environment_finds_the_packages(colcon_workspace: ColconWorkspace
     script = (
         'from ament_index_python.packages import get_package_share_directory as share\n'
         'import beam_plant\n'
+        'from beam_plant.beam_file import load_beam_file, shipped_names\n'
+        'assert "thesis_steel" in shipped_names(), shipped_names()\n'
+        'assert all(load_beam_file(name).name == name for name in shipped_names())\n'
         'print(share("beam_bringup")); print(beam_plant.__file__)\n')
     completed = subprocess.run(
         [sys.executable, '-c', script], env=env, capture_output=True, text=True, check=True,

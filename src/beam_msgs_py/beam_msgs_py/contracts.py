@@ -419,7 +419,8 @@ PLANT_DIAGNOSTICS = TopicContract(
     qos=DIAGNOSTICS_QOS,
     qos_name='DIAGNOSTICS_QOS',
     description=('Plant counters: samples, lockstep timeouts, late, rejected and clipped '
-                 'commands'),
+                 'commands; out_of_linear_range_samples and strain_over_range_samples '
+                 '(validity guard, WARN when nonzero)'),
 )
 DIFFERENTIATOR_STATES = TopicContract(
     name='/beam/estimation/differentiator/states',

@@ -97,7 +97,8 @@ PARAMETERS: ParameterSpecs = {
     'disturbance_sine_frequency_hz': (PlantConfig.disturbance_sine_frequency_hz, float_descriptor(
         'Injected input disturbance: sine frequency [Hz]', 0.0, 1e5)),
     'linear_range_tip_fraction': (PlantConfig.linear_range_tip_fraction, float_descriptor(
-        'Validity guard: samples whose true |tip| exceeds this fraction of L are counted '
+        'Validity guard: samples whose true tip displacement exceeds this fraction of L in '
+        'magnitude are counted '
         '(out_of_linear_range_samples in the diagnostics, WARN) and logged [-]', 1e-6, 10.0)),
     'mode': ('lockstep', text_descriptor("Scheduling: 'lockstep' or 'realtime'")),
     'realtime_scheduler': ('deadline', text_descriptor(
