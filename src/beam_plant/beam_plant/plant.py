@@ -362,6 +362,7 @@ class PlantSimulation:
             voltage_max_v=cfg.voltage_max_v)
         self.guard = LinearRangeGuard(cfg.linear_range_tip_fraction * cfg.length_m,
                                       cfg.beam.setup.gauge.max_strain)
+        self._guard_limits = (self.guard.max_tip_m, self.guard.max_strain)
         self.reset()
 
     def reset(self) -> None:
@@ -382,13 +383,17 @@ class PlantSimulation:
         """y_k at t_k (the same object until :meth:`advance`)."""
         if self._sampled is None:
             true_outputs = self.simulator.output()
-            self.guard.step(true_outputs[0], true_outputs[1])
+            tip_m, strain = true_outputs.tolist()
+            # The guard's limits inline: about 0.1 us a sample; the guard counts the rare ones.
+            limit_m, limit = self._guard_limits
+            if not (-limit_m <= tip_m <= limit_m and -limit <= strain <= limit):
+                self.guard.step(tip_m, strain)
             measured_outputs = self.sensors.step(true_outputs)
             volts = self.applied_voltage_v
             self._sampled = PlantSample(
                 index=self.index, stamp_ns=self.stamp_ns(),
                 measured=np.array([measured_outputs[0], measured_outputs[1], volts]),
-                true=np.array([true_outputs[0], true_outputs[1], volts]))
+                true=np.array([tip_m, strain, volts]))
         return self._sampled
 
     def advance(self, command_v: float) -> float:
