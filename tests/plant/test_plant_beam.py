@@ -195,3 +195,17 @@ def test_node_exits_with_code_2_naming_the_field(tmp_path: Path, old: str, new: 
     assert len(lines) == 1, result.stderr
     assert f"field '{field}'" in lines[0] and "'beam_file'" in lines[0] and str(path) in lines[0]
     assert 'Traceback' not in result.stderr
+
+
+def test_node_logs_the_beam_and_each_override() -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '41'))
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_plant.plant_node', '--ros-args',
+         '-p', 'beam_file:=gfrp_400x3', '-p', 'gauge_position_m:=0.05',
+         '-p', 'startup_wait_s:=0.0', '-p', 'min_measurement_subscribers:=0',
+         '-p', 'lockstep_timeout_s:=0.0001', '-p', 'duration_s:=0.01'],
+        capture_output=True, text=True, timeout=PROCESS_TIMEOUT_S, env=env)
+    assert result.returncode == 0, result.stderr
+    assert "beam 'gfrp_400x3' from" in result.stderr
+    assert "gauge_position_m = 0.05 overrides the beam file's gauge.position_m = 0.09" \
+        in result.stderr

@@ -48,7 +48,13 @@ from sensor_msgs.msg import JointState
 
 from beam_plant.latency import LatencyRecorder
 from beam_plant.model import LinearBeamModel
-from beam_plant.plant import config_fields, PlantConfig, PlantConfigError, PlantSimulation
+from beam_plant.plant import (
+    BEAM_OVERRIDES,
+    config_fields,
+    PlantConfig,
+    PlantConfigError,
+    PlantSimulation,
+)
 from beam_plant.plant_parameters import (  # noqa: F401 (re-exported for the docs tables)
     parameter_table,
     PARAMETERS,
@@ -155,7 +161,8 @@ class PlantNode(Node):
             + (f'; {beam.source}' if beam.source else '') + ')')
         for name, (from_file, used) in self.config.overrides().items():
             self.get_logger().info(
-                f"{name} = {used:g} overrides the beam file's value {from_file:g}")
+                f"{name} = {used:g} overrides the beam file's "
+                f'{BEAM_OVERRIDES[name][2]} = {from_file:g}')
         modal = self.model.modal_parameters()
         self.get_logger().info(
             f'{self.model.name} ({self.model.order} states) built in {self.build_time_s:.3f} s; '
