@@ -27,24 +27,18 @@ from beam_estimation.tuning import (
     THESIS_FILTER_POLE_RAD_S,
     THESIS_TIP_LIPSCHITZ,
 )
+from beam_plant.beam_file import load_beam_file
 from beam_plant.galerkin import galerkin_model
 from beam_plant.model import LinearBeamModel
-from beam_plant.properties import BeamProperties, BeamSetup, PiezoPatch, StrainGauge
+from beam_plant.properties import BeamSetup
 from beam_plant.sensors import SensorChain, tip_from_strain
 from beam_plant.simulation import ExactSimulator
 import numpy as np
 from numpy.typing import NDArray
 
-PATCH_THICKNESS_M = 0.0005
-"""The thesis's patch (61 mm x 35 mm x 0.5 mm); r_a = (h + t_p) / 2."""
-
-BEAM_DATA = {
-    # name: (E [Pa], rho [kg/m^3], Kelvin-Voigt C [Pa s], L [m], width [m], thickness [m])
-    'aluminium_300x2': (69e9, 2700.0, 6.0e6, 0.30, 0.030, 0.0020),
-    'brass_250x1p5': (100e9, 8500.0, 1.9e7, 0.25, 0.025, 0.0015),
-    'gfrp_400x3': (25e9, 1900.0, 1.1e7, 0.40, 0.040, 0.0030),
-}
-"""The three non-thesis beams of issue 12 (patch 10..71 mm, gauge at 90 mm, dry)."""
+BEAMS = ('aluminium_300x2', 'brass_250x1p5', 'gfrp_400x3')
+"""The three non-thesis beams of issue 12: shipped beam files of beam_plant (patch 10..71 mm,
+gauge at 90 mm, dry); see docs/beam-files.md."""
 
 PLANT_MODES = 4
 RATES_HZ = (800.0, 2000.0)
@@ -75,15 +69,8 @@ the excitation's)."""
 
 
 def beam_setup(name: str) -> BeamSetup:
-    """The :class:`BeamSetup` of one of :data:`BEAM_DATA`."""
-    youngs, density, kelvin_voigt, length, width, thickness = BEAM_DATA[name]
-    return BeamSetup(
-        beam=BeamProperties(density=density, area=width * thickness, youngs_modulus=youngs,
-                            inertia=width * thickness ** 3 / 12.0, kelvin_voigt=kelvin_voigt,
-                            length=length),
-        piezo=PiezoPatch(start_m=0.010, end_m=0.071,
-                         moment_arm=0.5 * (thickness + PATCH_THICKNESS_M)),
-        gauge=StrainGauge(position_m=0.09))
+    """The :class:`BeamSetup` of the shipped beam file ``name``."""
+    return load_beam_file(name).setup
 
 
 @functools.lru_cache(maxsize=None)
@@ -234,7 +221,7 @@ def multi_mode_row(name: str, rate_hz: float, kind: str, seed: int = 2) -> Study
 def study_rows(priors: tuple[str, ...] = PRIORS) -> tuple[StudyRow, ...]:
     """Every beam, rate, estimator and prior."""
     rows = []
-    for name in BEAM_DATA:
+    for name in BEAMS:
         for rate in RATES_HZ:
             for kind in priors:
                 rows.append(one_mode_row(name, rate, kind))
@@ -264,7 +251,7 @@ def markdown_table(rows: tuple[StudyRow, ...]) -> str:
 
 def main() -> int:
     """Print the table."""
-    for name in BEAM_DATA:
+    for name in BEAMS:
         modal = plant(name).modal_parameters()
         print(f'{name}: omega {np.round(modal.natural_frequency, 2).tolist()} rad/s, zeta '
               f'{np.round(modal.damping_ratio, 5).tolist()}, tip noise '
