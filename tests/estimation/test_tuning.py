@@ -174,3 +174,20 @@ def test_nodes_record_the_gains_they_log(ros_context):
             assert node._gains_logged[estimator].startswith(f'{profile} profile')
         finally:
             node.destroy_node()
+
+
+def test_the_prior_comes_from_the_beam_file():
+    from beam_plant.beam_file import load_beam_file
+
+    from beam_estimation.gains_profile import prior_from_values
+
+    values = defaults(multi_mode_node.PARAMETERS)
+    thesis = prior_from_values(values)
+    aluminium = prior_from_values(dict(values, beam_file='aluminium_300x2'))
+    truth = galerkin_model(3, load_beam_file('aluminium_300x2').setup).modal_parameters()
+    assert aluminium.natural_frequency_rad_s == pytest.approx(
+        tuple(truth.natural_frequency[:len(aluminium.natural_frequency_rad_s)]), rel=1e-12)
+    assert thesis.natural_frequency_rad_s[0] == pytest.approx(
+        galerkin_model(3, BeamSetup()).modal_parameters().natural_frequency[0], rel=1e-12)
+    with pytest.raises(ValueError, match='no_such_beam'):
+        prior_from_values(dict(values, beam_file='no_such_beam'))

@@ -2,9 +2,10 @@
 
 ``gains_profile`` = ``'auto'`` derives every gain the node is not given from a
 :class:`~beam_estimation.tuning.BeamPrior` (the ``prior_*`` parameters: a rough first-mode
-frequency, or, with ``prior_first_mode_rad_s`` = 0, the nominal Galerkin model of the default
-beam); ``'thesis'`` takes the thesis's gains. A gain parameter given explicitly (not its
-"from the profile" default) overrides either. The rules: docs/estimation-tuning.md.
+frequency, or, with ``prior_first_mode_rad_s`` = 0, the nominal Galerkin model of the beam
+file ``beam_file``, by default the plant's default beam); ``'thesis'`` takes the thesis's
+gains. A gain parameter given explicitly (not its "from the profile" default) overrides
+either. The rules: docs/estimation-tuning.md.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ import functools
 from typing import Any
 
 from beam_msgs_py.params import float_descriptor, ParameterSpecs, text_descriptor
+from beam_plant.beam_file import DEFAULT_BEAM_FILE, load_beam_file
 from beam_plant.galerkin import galerkin_model
-from beam_plant.properties import BeamSetup
 
 from beam_estimation.tuning import BeamPrior, PROFILES
 
@@ -29,9 +30,12 @@ def profile_parameters(input_amplitude_v: float) -> ParameterSpecs:
         'gains_profile': ('auto', text_descriptor(
             "'auto': gains the node is not given are derived from the prior_* parameters "
             "(docs/estimation-tuning.md); 'thesis': the thesis's gains")),
+        'beam_file': (DEFAULT_BEAM_FILE, text_descriptor(
+            "Prior for 'auto' when prior_first_mode_rad_s = 0: the beam file (path or "
+            "shipped name, as the plant's beam_file) whose nominal Galerkin model it is")),
         'prior_first_mode_rad_s': (0.0, float_descriptor(
             "Prior for 'auto': first-mode frequency, higher modes by cantilever ratios; 0 = "
-            'the nominal Galerkin model of the default beam [rad/s]', 0.0, 1e7)),
+            'the nominal Galerkin model of beam_file [rad/s]', 0.0, 1e7)),
         'prior_damping_ratio': (0.0, float_descriptor(
             "Prior for 'auto': first-mode damping ratio; 0 = the nominal model's, or 0.01 "
             'with a frequency prior [-]', 0.0, 0.9)),
@@ -46,9 +50,10 @@ def profile_parameters(input_amplitude_v: float) -> ParameterSpecs:
 
 
 @functools.lru_cache(maxsize=4)
-def _nominal_prior(tip_amplitude_m: float, input_amplitude_v: float,
+def _nominal_prior(beam_file: str, tip_amplitude_m: float, input_amplitude_v: float,
                    tip_noise_std_m: float) -> BeamPrior:
-    return BeamPrior.from_model(galerkin_model(NOMINAL_MODES, BeamSetup()), tip_amplitude_m,
+    setup = load_beam_file(beam_file).setup
+    return BeamPrior.from_model(galerkin_model(NOMINAL_MODES, setup), tip_amplitude_m,
                                 input_amplitude_v, tip_noise_std_m, NOMINAL_MODES)
 
 
@@ -75,7 +80,7 @@ def prior_from_values(values: dict[str, Any], first_input_gain: float = 0.0) -> 
         if frequency > 0.0:
             return BeamPrior.from_frequency(frequency, amplitude, voltage, noise, damping,
                                             first_input_gain, NOMINAL_MODES)
-        nominal = _nominal_prior(amplitude, voltage, noise)
+        nominal = _nominal_prior(str(values['beam_file']), amplitude, voltage, noise)
     except ValueError as error:
         raise ValueError(f'prior_* parameters: {error}') from None
     zeta = nominal.damping_ratio
