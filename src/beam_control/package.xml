@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>beam_estimation</exec_depend>
+  <exec_depend>beam_plant</exec_depend>
   <exec_depend>beam_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 from beam_control.closed_loop import simulate_closed_loop
-from beam_control.controller_node import PARAMETERS, settings_from_parameters
+from beam_control.controller_node import parameter_defaults, settings_from_parameters
 from beam_control.controllers import VibrationController
 from beam_msgs_py import contracts
 from beam_plant.plant import PlantConfig, PlantSimulation
@@ -68,8 +68,9 @@ def test_closed_loop_scenario_equals_the_offline_loop(tmp_path: Path, law: str) 
     for key in ('mode', 'duration_s', 'min_measurement_subscribers', 'lockstep_timeout_s'):
         plant_params.pop(key, None)
     cfg = PlantConfig(**plant_params)
-    values = {name: default for name, (default, _) in PARAMETERS.items()}
-    values.update(scenario['processes']['controller']['parameters'])
+    controller_params = scenario['processes']['controller']['parameters']
+    values = parameter_defaults(controller_params.get('model_profile', 'plant'))
+    values.update(controller_params)
     controller = VibrationController(1.0 / cfg.sample_rate_hz, settings_from_parameters(values))
     samples = int(round(duration_s * cfg.sample_rate_hz)) + 1
     reference = simulate_closed_loop(PlantSimulation(cfg), controller, samples)

@@ -40,9 +40,10 @@ ONE_MODE_CONTROLLER = {'model_stiffness_per_s2': 0.8 * 1532.98,
 
 
 def node_defaults(overrides: dict[str, Any]) -> dict[str, Any]:
-    """The controller node's parameter values with ``overrides``."""
-    from beam_control.controller_node import PARAMETERS
-    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    """The controller node's parameter values with ``overrides`` (the 'thesis' profile's
+    defaults unless ``overrides`` names another ``model_profile``)."""
+    from beam_control.controller_node import parameter_defaults
+    values = parameter_defaults(str(overrides.get('model_profile', 'thesis')))
     values.update(overrides)
     return values
 
@@ -80,6 +81,8 @@ def run_lockstep(ros_context: object, plant_params: dict[str, Any],
                   min_measurement_subscribers=1)
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter(k, value=v) for k, v in params.items()])
+    # These tests reproduce the thesis's loop: the 'thesis' profile's defaults.
+    controller_params = {'model_profile': 'thesis', **controller_params}
     controller = ControllerNode(context=ros_context, parameter_overrides=[
         Parameter(k, value=v) for k, v in controller_params.items()])
     recorder = CommandRecorder(context=ros_context)
@@ -171,12 +174,16 @@ def test_saturating_gain_stays_clipped_and_recovers_when_lowered(ros_context: ob
 
 
 class SampleSource(Node):
-    """Publishes synthetic samples on a wall-clock timer, with a pause."""
+    """Publishes synthetic samples on a wall-clock timer, with a pause, and says it is a
+    stream in ``mode`` (the plant's latched stream-mode topic)."""
 
-    def __init__(self, pause_after: int, pause_s: float, **kwargs: Any) -> None:
+    def __init__(self, pause_after: int, pause_s: float, mode: str = 'realtime',
+                 **kwargs: Any) -> None:
         super().__init__('sample_source', **kwargs)
         self.pub = self.create_publisher(contracts.MEASUREMENT.msg_type,
                                          contracts.MEASUREMENT.name, contracts.MEASUREMENT.qos)
+        self.mode_pub = contracts.PLANT_STREAM_MODE.create_publisher(self)
+        self.mode_pub.publish(contracts.stream_mode_message(mode))
         self.index = 0
         self.pause_after = pause_after
         self.pause_s = pause_s
@@ -238,6 +245,33 @@ def test_watchdog_commands_zero_when_samples_stop_and_resumes(ros_context: objec
     assert np.max(np.abs([c for _, c, _ in resumed[-50:]])) > 1.0, 'control did not resume'
     levels = [d.status[0].level for d in recorder.diagnostics]
     assert bytes([1]) in levels
+
+
+def test_a_slow_lockstep_stream_never_trips_the_watchdog(ros_context: object) -> None:
+    # The same 0.1 s pause of wall time, from a stream that says it is lockstep: the watchdog
+    # runs on the plant's clock (the sample stamps), so a slow plant is not a stale one.
+    controller = ControllerNode(context=ros_context, parameter_overrides=[
+        Parameter('law', value='pd'), Parameter('stale_after_samples', value=2)])
+    recorder = CommandRecorder(context=ros_context)
+    source = SampleSource(pause_after=200, pause_s=0.1, mode='lockstep', context=ros_context)
+    source.pause_s = 0.1
+    executor = SingleThreadedExecutor(context=ros_context)
+    for node in (controller, recorder, source):
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: controller.stream_mode == 'lockstep',
+                          timeout_s=30.0)
+        assert spin_until(executor, lambda: source.resumed and source.index > 400,
+                          timeout_s=30.0)
+        assert spin_until(executor, lambda: len(recorder.commands) > 0 and
+                          recorder.commands[-1][0] >= 390 * PERIOD_NS, timeout_s=10.0)
+    finally:
+        executor.shutdown()
+        for node in (controller, recorder, source):
+            node.destroy_node()
+    assert controller.watchdog_clock == 'plant'
+    assert controller.counters['watchdog_trips'] == 0
+    assert controller.counters['watchdog_commands'] == 0
 
 
 def test_non_finite_and_backward_samples_leave_the_law_untouched(ros_context: object) -> None:

@@ -77,6 +77,9 @@ def load_run(path: Path | str) -> RecordedRun:
                     entry = {kv.key: kv.value for kv in status.values}
                     entry['_name'] = status.name
                     entry['_topic'] = topic
+                    entry['_level'] = int.from_bytes(bytes(status.level), 'little') \
+                        if not isinstance(status.level, int) else int(status.level)
+                    entry['_message'] = status.message
                     run.diagnostics.append(entry)
     for topic, topic_stamps in stamps.items():
         order = np.argsort(np.asarray(topic_stamps, dtype=np.int64), kind='stable')
@@ -140,9 +143,38 @@ def summarise_run(run: RecordedRun) -> dict[str, object]:
         last = plant_diag[-1]
         for key in ('samples', 'lockstep_timeouts', 'deadline_misses', 'late_commands',
                     'rejected_commands', 'clipped_commands', 'model', 'mode',
-                    'steps_per_second'):
+                    'steps_per_second', 'out_of_linear_range_samples',
+                    'strain_over_range_samples'):
             if key in last:
                 summary[f'plant_{key}'] = last[key]
+    summary.update(summarise_controller_diagnostics(run))
+    return summary
+
+
+CONTROLLER_DIAGNOSTIC_KEYS = ('watchdog_trips', 'watchdog_commands', 'sign_check_refusals',
+                              'refused_samples', 'saturation_warnings', 'saturated_commands',
+                              'non_finite_samples', 'stamp_gaps', 'watchdog_clock')
+"""Controller diagnostics keys the run summary reports (as ``controller_<key>``)."""
+
+
+def summarise_controller_diagnostics(run: RecordedRun) -> dict[str, object]:
+    """The controller's last counters, and the message of its worst diagnostic (a sign-check
+    refusal is an ERROR, a watchdog trip or a long saturation a WARN)."""
+    entries = [d for d in run.diagnostics
+               if str(d.get('_name', '')).startswith('beam_control/')
+               and 'watchdog_trips' in d]
+    if not entries:
+        return {}
+    last = entries[-1]
+    summary: dict[str, object] = {}
+    for key in CONTROLLER_DIAGNOSTIC_KEYS:
+        if key in last:
+            summary[f'controller_{key}'] = last[key]
+    worst = max(entries, key=lambda d: int(d.get('_level', 0)))  # type: ignore[call-overload]
+    if int(worst.get('_level', 0)) > 0:  # type: ignore[call-overload]
+        summary['controller_worst_level'] = {1: 'WARN', 2: 'ERROR'}.get(
+            int(worst['_level']), str(worst['_level']))  # type: ignore[call-overload]
+        summary['controller_worst_message'] = worst.get('_message', '')
     return summary
 
 

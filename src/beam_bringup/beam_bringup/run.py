@@ -51,6 +51,15 @@ from beam_bringup.plots import plot_estimates, plot_run
 from beam_bringup.progress import progress as show_progress
 from beam_bringup.recorder import RecorderNode
 
+LOG_MESSAGES = {
+    'ahead_of_sample_messages': 'is ahead of sample',
+    'watchdog_trip_messages': 'commanding 0 V until samples return',
+    'sign_check_refusal_messages': 'wrong input-gain sign',
+    'saturation_messages': 'command saturated for',
+}
+"""Summary keys and the node log text each counts (the logs are throttled, so these are
+lower bounds; the diagnostics' counters are exact)."""
+
 RECORDER_WAKE_S = 0.01
 """How often the runner's recorder wakes to take what came [s]."""
 
@@ -147,6 +156,19 @@ def realtime_scheduling(priority: int) -> Any:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
 
     return apply
+
+
+def count_log_messages(logs: Path, quiet: bool) -> dict[str, int]:
+    """Lines of the processes' logs with each text of :data:`LOG_MESSAGES` (empty when the
+    logs went to the terminal instead, without ``--quiet``)."""
+    if not quiet:
+        return {}
+    counts = dict.fromkeys(LOG_MESSAGES, 0)
+    for path in sorted(logs.glob('*.log')):
+        text = path.read_text(errors='replace')
+        for key, needle in LOG_MESSAGES.items():
+            counts[key] += text.count(needle)
+    return counts
 
 
 def write_params_file(folder: Path, name: str, parameters: dict[str, Any]) -> Path:
@@ -371,6 +393,7 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
     summary['realtime_priorities'] = {n: p for n, p in priorities.items() if p and fifo}
     if recorder is not None and recorder_priority and fifo:
         summary['realtime_priorities']['recorder'] = recorder_priority
+    summary.update(count_log_messages(logs, quiet))
     summary['exit_codes'] = codes
     summary['timed_out'] = timed_out
     summary['ok'] = (not timed_out) and all(c == 0 for c in codes.values())

@@ -11,6 +11,8 @@ processes:
   controller:
     module: beam_control.controller_node
     parameters:
+      # Unset settings take the thesis's defaults ((2.110), Ch. 5 gains, no low-pass).
+      model_profile: thesis
       law: usde
       sample_rate_hz: 800.0
       model_stiffness_per_s2: 169.031

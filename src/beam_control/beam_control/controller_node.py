@@ -46,40 +46,58 @@ from beam_msgs_py.params import (
 )
 from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer, TopicReader
 from beam_msgs_py.static_executor import check_executor_name, executor_parameter
-from beam_msgs_py.thesis import ONE_MODE_MODEL
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from beam_control.actuator import ActuatorLimits
+from beam_control.defaults import PROFILES, profile_defaults
+from beam_control.sign_check import SignCheck, static_sign_error
 from beam_control.laws import VibrationController
 from beam_control.settings import ControllerSettings, LAWS
+from beam_control.watchdog import RESUMED, SampleWatchdog, TRIPPED, watchdog_clock
+
+_PLANT = profile_defaults('plant')
+UNKNOWN_STREAM_GRACE_S = 1.0
+"""Wall time after the first sample during which a stream that has not said its mode
+(:data:`beam_msgs_py.contracts.PLANT_STREAM_MODE`) is not watched; after it, it is taken as
+real time (hardware) [s]."""
 
 PARAMETERS: ParameterSpecs = {
+    'model_profile': ('plant', text_descriptor(
+        f'Defaults of the model, alpha, beta and measurement_lowpass_hz not set: '
+        f'{" or ".join(PROFILES)} (plant: the first mode of the default plant and gains that '
+        'damp it with its second mode; thesis: (2.110) and the Ch. 5 gains 20 and 100)',
+        read_only=True)),
     'law': ('pd', text_descriptor(f'Control law: {", ".join(LAWS)}', read_only=True)),
     'sample_rate_hz': (800.0, float_descriptor(
         'Sample rate f_s the law is discretised for [Hz]; the stream period is checked '
         'against it', 1.0, 1e5, read_only=True)),
-    'model_stiffness_per_s2': (ONE_MODE_MODEL.stiffness_per_s2[0], float_descriptor(
-        'Controller model k1 of (5.3) [1/s^2]', 0.0, 1e9, read_only=True)),
-    'model_damping_per_s': (ONE_MODE_MODEL.damping_per_s[0], float_descriptor(
-        'Controller model c1 of (5.3) [1/s]', -1e6, 1e6, read_only=True)),
-    'model_input_gain': (ONE_MODE_MODEL.input_gain[0], float_descriptor(
-        'Controller model b1 of (5.3), nonzero [m/(s^2 V)]', -1e6, 1e6, read_only=True)),
-    'tip_mode_shape': (ONE_MODE_MODEL.tip_mode_shape[0], float_descriptor(
+    'model_stiffness_per_s2': (_PLANT['model_stiffness_per_s2'], float_descriptor(
+        'Controller model k1 of (5.3) [1/s^2]; default omega1^2 of the default plant',
+        0.0, 1e9, read_only=True)),
+    'model_damping_per_s': (_PLANT['model_damping_per_s'], float_descriptor(
+        'Controller model c1 of (5.3) [1/s]; default 2 zeta1 omega1 of the default plant',
+        -1e6, 1e6, read_only=True)),
+    'model_input_gain': (_PLANT['model_input_gain'], float_descriptor(
+        'Controller model b1 of (5.3), nonzero [m/(s^2 V)]; default b_bar_1 of the default '
+        'plant (W_i(L) = 2 (-1)^i); its sign is checked against the loop', -1e6, 1e6,
+        read_only=True)),
+    'tip_mode_shape': (_PLANT['tip_mode_shape'], float_descriptor(
         'W1(L): the law uses x1 = tip displacement / W1(L), nonzero [-]', -1e3, 1e3,
         read_only=True)),
     'velocity_source': ('euler', text_descriptor(
         f'x2 from x1: {" or ".join(VELOCITY_SOURCES)} (Euler difference, the thesis\'s '
         'real-time choice, or the Levant differentiator)', read_only=True)),
-    'measurement_lowpass_hz': (0.0, float_descriptor(
+    'measurement_lowpass_hz': (_PLANT['measurement_lowpass_hz'], float_descriptor(
         'Second-order Butterworth low-pass on the measured tip against spillover, 0 = none '
         '[Hz]', 0.0, 1e5, read_only=True)),
     'lipschitz_bound': (100.0, float_descriptor(
-        "Levant bound on |x1''| [m/s^2]", 1e-9, 1e12, read_only=True)),
-    'alpha': (20.0, float_descriptor(
+        "Levant bound on |y''|, the measured tip's acceleration [m/s^2]; the differentiator "
+        'on x1 = y / W1(L) uses it divided by |W1(L)|', 1e-9, 1e12, read_only=True)),
+    'alpha': (_PLANT['alpha'], float_descriptor(
         'alpha of z = alpha x1 + x2, (5.22)/(6.8) [1/s]', 0.0, 1e5)),
-    'beta': (100.0, float_descriptor('beta of (5.23)/(6.10) [1/s]', 0.0, 1e6)),
+    'beta': (_PLANT['beta'], float_descriptor('beta of (5.23)/(6.10) [1/s]', 0.0, 1e6)),
     'kp': (2e5, float_descriptor('pd_classic proportional gain [V/m]', 0.0, 1e9)),
     'kd': (0.15, float_descriptor('pd_classic derivative gain [V s/m]', 0.0, 1e9)),
     'filter_time_constant_s': (0.001, float_descriptor(
@@ -122,8 +140,16 @@ PARAMETERS: ParameterSpecs = {
     'slew_rate_v_per_s': (0.0, float_descriptor(
         'Largest command change per second, 0 = no limit [V/s]', 0.0, 1e9)),
     'stale_after_samples': (2, int_descriptor(
-        'Watchdog: wall time without a valid sample, in sample periods, after which the '
-        'command is 0 V [-]', 1, 10_000_000, read_only=True)),
+        'Watchdog: time without a valid sample, in sample periods, after which the command '
+        'is 0 V; on the plant\'s clock for a lockstep stream, on the wall clock in real time '
+        '[-]', 1, 10_000_000, read_only=True)),
+    'sign_check': (True, text_descriptor(
+        'Refuse to run (0 V, ERROR) when the sign of W1(L) b1 disagrees with the plant: '
+        'checked against the simulated plant\'s modal parameters at start-up and online '
+        'against the loop (beam_control.sign_check)', read_only=True)),
+    'saturation_warn_after_s': (1.0, float_descriptor(
+        'Saturation guard: the diagnostics go to WARN once the command has been saturated '
+        'for this long without a break [s]', 1e-3, 1e6, read_only=True)),
     'diagnostics_period_s': (1.0, float_descriptor(
         'Sample time between diagnostics messages [s]', 1e-3, 1e6)),
     'publisher_depth': (0, int_descriptor(
@@ -136,6 +162,15 @@ PARAMETERS: ParameterSpecs = {
 
 SURFACE_GAINS = ('alpha', 'beta', 'kp', 'kd')
 """Node parameters that are settings of the same name and change without a reset."""
+
+
+def parameter_defaults(profile: str = 'plant') -> dict[str, Any]:
+    """The node's parameter defaults under a ``model_profile`` (one of
+    :data:`~beam_control.defaults.PROFILES`)."""
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    values.update(profile_defaults(profile))
+    values['model_profile'] = profile
+    return values
 
 
 def parameter_table() -> str:
@@ -227,8 +262,12 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('controller', **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            self.declare_parameter(name, default, descriptor)
+        default, descriptor = PARAMETERS['model_profile']
+        profile = str(self.declare_parameter('model_profile', default, descriptor).value)
+        defaults = parameter_defaults(profile)
+        for name, (_, descriptor) in PARAMETERS.items():
+            if name != 'model_profile':
+                self.declare_parameter(name, defaults[name], descriptor)
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
         check_executor_name(str(self._values['executor']))
         self.settings = settings_from_parameters(self._values)
@@ -238,11 +277,27 @@ class ControllerNode(Node):
         self.counters = {
             'samples': 0, 'non_finite_samples': 0, 'out_of_order_samples': 0,
             'stamp_gaps': 0, 'saturated_commands': 0, 'watchdog_trips': 0,
-            'watchdog_commands': 0, 'non_finite_commands': 0, 'period_mismatches': 0}
+            'watchdog_commands': 0, 'non_finite_commands': 0, 'period_mismatches': 0,
+            'sign_check_refusals': 0, 'refused_samples': 0, 'saturation_warnings': 0}
         self.watchdog_active = False
         self.watchdog_delay_s = math.nan
+        stale = int(self._values['stale_after_samples'])
+        self.watchdog = SampleWatchdog(stale * self.period_ns)
+        self.stream_mode: str | None = None
+        self._first_sample_wall_ns: int | None = None
         self._last_valid_wall = time.monotonic()
         self._last_stamp_ns: int | None = None
+        # Sign check and saturation guard.
+        self.refusal: str | None = None
+        model = self.settings.model
+        self.sign_check = (SignCheck(1.0 / self.sample_rate_hz, model.stiffness, model.damping,
+                                     model.input_gain)
+                           if _as_bool('sign_check', self._values['sign_check'])
+                           and self.settings.law != 'none' else None)
+        self._saturated_run = 0
+        self._saturation_limit = max(1, int(round(
+            float(self._values['saturation_warn_after_s']) * self.sample_rate_hz)))
+        self.saturation_warning = False
         self._watchdog_stamp_ns = 0
         self._samples_since_diag = 0
 
@@ -262,7 +317,6 @@ class ControllerNode(Node):
         # Two wall-clock timers: the stale timer restarts with every valid sample and fires
         # only when none came for stale_after_samples periods; the zero timer then commands
         # 0 V once per period until samples return.
-        stale = int(self._values['stale_after_samples'])
         self._stale_timer = self.create_timer(stale / self.sample_rate_hz, self.on_stale)
         self._stale_timer.cancel()  # armed by the first valid sample
         self._zero_timer = self.create_timer(1.0 / self.sample_rate_hz, self.on_zero_period)
@@ -273,6 +327,11 @@ class ControllerNode(Node):
         self._zero_periods_per_second = max(1, int(round(self.sample_rate_hz)))
         # Measurements as bytes, read by one struct call (a message object costs ~13 us).
         self._measurements = TopicReader(contracts.MEASUREMENT)
+        # Which clock the watchdog runs on: the stream says (latched); a simulated plant also
+        # publishes its true modal parameters, the static sign check's reference.
+        contracts.PLANT_STREAM_MODE.create_subscription(self, self.on_stream_mode)
+        if self.sign_check is not None:
+            contracts.TRUE_MODAL.create_subscription(self, self.on_plant_modal)
         contracts.MEASUREMENT.create_subscription(self, self.on_measurement,
                                                   raw=self._measurements.raw)
         # The watchdog can trip at every hiccup of a real-time stream, and an rclpy log call
@@ -281,8 +340,10 @@ class ControllerNode(Node):
         # logging up, whose first call takes ~40 ms.
         self._log = LogThrottle(self.get_logger(), 1.0)
         self.get_logger().info(
-            f'law {self.settings.law} at {self.sample_rate_hz:g} Hz, watchdog after '
-            f'{stale} samples')
+            f'law {self.settings.law} at {self.sample_rate_hz:g} Hz ({profile} defaults: '
+            f'k1 {self.settings.model.stiffness:.6g}, c1 {self.settings.model.damping:.6g}, '
+            f'b1 {self.settings.model.input_gain:.6g}, W1 {self.settings.tip_mode_shape:g}), '
+            f'watchdog after {stale} samples')
 
     # -- parameters ------------------------------------------------------------------------
     def on_validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -310,6 +371,49 @@ class ControllerNode(Node):
             self.controller.set_gains(**changes)
             self.settings = self.controller.settings
             self.get_logger().info(f'gains changed: {sorted(names)}')
+
+    # -- stream mode, sign check ------------------------------------------------------------
+    def on_stream_mode(self, msg: Any) -> None:
+        """The stream's scheduling: a lockstep stream's watchdog runs on its own clock."""
+        try:
+            mode = contracts.decode_stream_mode(msg)
+        except contracts.ContractViolation as error:
+            self._log.warning('stream mode', f'{error}; watchdog on the wall clock')
+            return
+        if mode == self.stream_mode:
+            return
+        self.stream_mode = mode
+        if self.watchdog_clock == 'plant':
+            self._stale_timer.cancel()
+            self.watchdog.reset()
+            if self.watchdog_active:  # a wall-clock trip before the mode was known
+                self._end_watchdog()
+        self.get_logger().info(f'stream is {mode}: watchdog on the '
+                               f'{self.watchdog_clock} clock')
+
+    @property
+    def watchdog_clock(self) -> str:
+        """'plant' (a lockstep stream: sample time) or 'wall'."""
+        return watchdog_clock(self.stream_mode)
+
+    def on_plant_modal(self, msg: Any) -> None:
+        """The simulated plant's true modal parameters: the static sign check."""
+        _, _, _, gains = contracts.decode_modal(msg)
+        if gains.size == 0 or self.refusal is not None:
+            return
+        error = static_sign_error(self.settings.tip_mode_shape, self.settings.model.input_gain,
+                                  float(gains[0]))
+        if error is not None:
+            self.refuse(f'{error} (static check against {contracts.TRUE_MODAL.name})')
+
+    def refuse(self, reason: str) -> None:
+        """Stop controlling for good: 0 V for every sample, ERROR diagnostics."""
+        if self.refusal is not None:
+            return
+        self.refusal = reason
+        self.counters['sign_check_refusals'] += 1
+        self.get_logger().error(reason)
+        self._publish_diagnostics(self._last_stamp_ns or 0)
 
     # -- data ------------------------------------------------------------------------------
     def on_measurement(self, msg: Any) -> None:
@@ -346,13 +450,23 @@ class ControllerNode(Node):
                         f'{self.period_ns} ns (sample_rate_hz); the law assumes the latter')
         self._last_stamp_ns = stamp_ns
         self._last_valid_wall = time.monotonic()
-        self._stale_timer.reset()
-        if self.watchdog_active:
-            self.watchdog_active = False
-            self._zero_timer.cancel()
-            self._slow_zero_timer.cancel()
-            self._log.info('watchdog back', 'samples are back: control resumes')
-            self._publish_diagnostics(stamp_ns)
+        self._watch(stamp_ns, valid=True)
+        if self.refusal is not None:
+            self.counters['refused_samples'] += 1
+            self._publish_command(self._write_command(stamp_ns, (self.safe_command_v,)))
+            self._samples_since_diag += 1
+            if self._samples_since_diag >= self._diag_every:
+                self._publish_diagnostics(stamp_ns)
+            return
+        if self.sign_check is not None and self.sign_check.step(
+                values[0] / self.settings.tip_mode_shape, values[2]):
+            self.refuse(
+                f'wrong input-gain sign: the loop gives b1 = {self.sign_check.estimate:.4g} '
+                f'm/(s^2 V) ({self.sign_check.z:.1f} standard errors), the model '
+                f'model_input_gain = {self.settings.model.input_gain:g} (with tip_mode_shape '
+                f'{self.settings.tip_mode_shape:g}): refusing to control, commanding 0 V')
+            self._publish_command(self._write_command(stamp_ns, (self.safe_command_v,)))
+            return
         step = self.controller.step(values[0], values[2])
         command = step.command_v
         if not math.isfinite(command):  # the law guarantees this; never publish one anyway
@@ -366,6 +480,17 @@ class ControllerNode(Node):
         self.counters['samples'] += 1
         if step.saturated:
             self.counters['saturated_commands'] += 1
+            self._saturated_run += 1
+            if self._saturated_run == self._saturation_limit:
+                self.saturation_warning = True
+                self.counters['saturation_warnings'] += 1
+                self._log.warning('saturation', (
+                    f'command saturated for {self._saturated_run / self.sample_rate_hz:g} s '
+                    '(saturation_warn_after_s): the loop runs open at the limits'))
+                self._publish_diagnostics(stamp_ns)
+        else:
+            self._saturated_run = 0
+            self.saturation_warning = False
         self._samples_since_diag += 1
         if self._samples_since_diag >= self._diag_every:
             self._publish_diagnostics(stamp_ns)
@@ -374,7 +499,41 @@ class ControllerNode(Node):
         """A broken sample still gets its 0 V answer, so a lockstep plant keeps going."""
         stamp_ns = contracts.stamp_to_ns(msg.header.stamp)
         self._publish_command(self._write_command(stamp_ns, (self.safe_command_v,)))
+        if self.watchdog_clock == 'plant' and self.watchdog.step(stamp_ns, False) == TRIPPED:
+            # On the plant's clock: this sample's 0 V answer is the watchdog's command.
+            self._trip()
         self._publish_diagnostics(stamp_ns)
+
+    def _watch(self, stamp_ns: int, valid: bool) -> None:
+        """A valid sample: re-arm the watchdog on its clock, end a trip."""
+        wall_ns = time.monotonic_ns()
+        if self._first_sample_wall_ns is None:
+            self._first_sample_wall_ns = wall_ns
+        if self.watchdog_clock == 'plant':
+            event = self.watchdog.step(stamp_ns, valid)
+        else:
+            event = self.watchdog.step(wall_ns, valid)
+            if self.stream_mode is not None or (
+                    wall_ns - self._first_sample_wall_ns > UNKNOWN_STREAM_GRACE_S * 1e9):
+                self._stale_timer.reset()
+        if event == RESUMED or self.watchdog_active:
+            self._end_watchdog()
+            self._publish_diagnostics(stamp_ns)
+
+    def _end_watchdog(self) -> None:
+        self.watchdog_active = False
+        self._zero_timer.cancel()
+        self._slow_zero_timer.cancel()
+        self._log.info('watchdog back', 'samples are back: control resumes')
+
+    def _trip(self) -> None:
+        self.watchdog_active = True
+        self.counters['watchdog_trips'] += 1
+        stale = int(self._values['stale_after_samples'])
+        self._log.warning(
+            'watchdog',
+            f'no valid sample for {stale} sample periods ({self.watchdog_clock} clock): '
+            'commanding 0 V until samples return')
 
     @property
     def safe_command_v(self) -> float:
@@ -383,18 +542,17 @@ class ControllerNode(Node):
         return min(max(0.0, limits.voltage_min_v), limits.voltage_max_v)
 
     def on_stale(self) -> None:
-        """No valid sample for ``stale_after_samples`` periods: 0 V from now on."""
-        self._stale_timer.cancel()
-        if self.watchdog_active:
+        """Wall clock: no valid sample for ``stale_after_samples`` periods: 0 V from now on."""
+        if self.watchdog_active or self.watchdog_clock != 'wall':
+            self._stale_timer.cancel()
             return
-        self.watchdog_active = True
-        self.counters['watchdog_trips'] += 1
+        if self.watchdog.step(time.monotonic_ns(), False) != TRIPPED:
+            return  # early: the periodic timer fires again
+        self._stale_timer.cancel()
+        self._trip()
         self.watchdog_delay_s = time.monotonic() - self._last_valid_wall
         self._watchdog_stamp_ns = self._last_stamp_ns or 0
         stale = int(self._values['stale_after_samples'])
-        self._log.warning(
-            'watchdog',
-            f'no valid sample for {stale} sample periods: commanding 0 V until samples return')
         self._publish_zero(stale)
         self._publish_diagnostics(self._watchdog_stamp_ns)
         self._zero_periods = 0
@@ -428,9 +586,17 @@ class ControllerNode(Node):
         values: dict[str, object] = dict(self.counters)
         values['law'] = self.settings.law
         values['rejected_by_law'] = self.controller.rejected_samples
+        values['watchdog_clock'] = self.watchdog_clock
+        if self.sign_check is not None:
+            values['sign_check_input_gain'] = f'{self.sign_check.estimate:.6g}'
         level, message = 0, 'ok'
-        if self.watchdog_active:
+        if self.refusal is not None:
+            level, message = 2, self.refusal
+        elif self.watchdog_active:
             level, message = 1, 'watchdog: no valid samples, commanding 0 V'
+        elif self.saturation_warning:
+            level, message = 1, (f'command saturated for over '
+                                 f"{float(self._values['saturation_warn_after_s']):g} s")
         elif self.counters['non_finite_samples'] or self.counters['out_of_order_samples']:
             level, message = 1, 'bad samples rejected'
         self._pub_diag.publish(contracts.diagnostics_message(

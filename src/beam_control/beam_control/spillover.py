@@ -32,15 +32,16 @@ THESIS_MODE2_DAMPING = (
 """c2 of (2.112) and 2 zeta2 omega2 with Ch. 4's zeta2 = 0.13, omega2 = 245.3711 [1/s]."""
 
 
-def pd_loop_spectral_radius(plant_model: Any, sample_period_s: float,
-                            settings: ControllerSettings) -> float:
-    """Spectral radius of the sampled loop of a linear plant under the 'pd' law, no limits.
+def pd_loop_matrix(plant_model: Any, sample_period_s: float, settings: ControllerSettings,
+                   input_delay_samples: int = 0) -> NDArray[np.float64]:
+    """The closed-loop map of a linear plant under the 'pd' law, no limits, sampled at h.
 
     The loop is linear without saturation: the plant's exact ZOH discretisation at the
     sample period, the measurement low-pass of ``settings`` (if any), the backward-difference
-    velocity of x1 = y / W1 and u_k = ((k1 - beta alpha) x1 + (c1 - beta - alpha) x2) / b1.
-    Its closed-loop map is built column by column from one step of that recursion; the loop
-    is stable iff the radius is below 1, and -ln(radius) / h is the slowest decay rate.
+    velocity of x1 = y / W1 and u_k = ((k1 - beta alpha) x1 + (c1 - beta - alpha) x2) / b1,
+    applied ``input_delay_samples`` periods late (0: over [t_k, t_(k+1)), as in lockstep; 1: a
+    real-time reply that missed its period). The map is built column by column from one step
+    of that recursion; its eigenvalues are the closed-loop poles in the z-plane.
 
     Parameters
     ----------
@@ -50,9 +51,14 @@ def pd_loop_spectral_radius(plant_model: Any, sample_period_s: float,
         h [s].
     settings : ControllerSettings
         A 'pd' law with 'euler' velocity.
+    input_delay_samples : int
+        Extra whole samples between the command and the plant, >= 0.
     """
     if settings.law != 'pd' or settings.velocity_source != 'euler':
-        raise ValueError('the spectral radius is computed for the pd law with euler velocity')
+        raise ValueError('the loop is computed for the pd law with euler velocity')
+    delay = int(input_delay_samples)
+    if delay < 0:
+        raise ValueError(f'input_delay_samples must be >= 0, got {input_delay_samples}')
     h = float(sample_period_s)
     n = plant_model.a.shape[0]
     block = np.zeros((n + 1, n + 1))
@@ -72,6 +78,7 @@ def pd_loop_spectral_radius(plant_model: Any, sample_period_s: float,
 
     def step(state: NDArray[np.float64]) -> NDArray[np.float64]:
         x, s1, s2, x1_prev = state[:n], state[n], state[n + 1], state[n + 2]
+        queue = state[n + 3:]
         y = tip @ x
         if lowpass is None:
             filtered, s1_next, s2_next = y, 0.0, 0.0
@@ -83,9 +90,32 @@ def pd_loop_spectral_radius(plant_model: Any, sample_period_s: float,
         x1 = filtered / shape
         x2 = (x1 - x1_prev) / h
         u = gain_x1 * x1 + gain_x2 * x2
-        return np.concatenate([a_d @ x + b_d * u, [s1_next, s2_next, x1]])
+        if delay:
+            applied, queue = queue[0], np.concatenate([queue[1:], [u]])
+        else:
+            applied = u
+        return np.concatenate([a_d @ x + b_d * applied, [s1_next, s2_next, x1], queue])
 
-    loop = np.column_stack([step(column) for column in np.eye(n + 3)])
+    return np.column_stack([step(column) for column in np.eye(n + 3 + delay)])
+
+
+def pd_loop_poles(plant_model: Any, sample_period_s: float, settings: ControllerSettings,
+                  input_delay_samples: int = 0) -> NDArray[np.complex128]:
+    """The closed-loop poles of :func:`pd_loop_matrix` as continuous rates ln(z) / h [1/s],
+    sorted by decay rate (slowest first); zero poles of the map are left out."""
+    h = float(sample_period_s)
+    z = np.linalg.eigvals(pd_loop_matrix(plant_model, h, settings, input_delay_samples))
+    z = z[np.abs(z) > 1e-12]
+    poles = np.log(z.astype(complex)) / h
+    return poles[np.argsort(-poles.real)]
+
+
+def pd_loop_spectral_radius(plant_model: Any, sample_period_s: float,
+                            settings: ControllerSettings, input_delay_samples: int = 0
+                            ) -> float:
+    """Spectral radius of :func:`pd_loop_matrix`: the loop is stable iff it is below 1, and
+    -ln(radius) / h is the slowest decay rate."""
+    loop = pd_loop_matrix(plant_model, sample_period_s, settings, input_delay_samples)
     return float(np.max(np.abs(np.linalg.eigvals(loop))))
 
 

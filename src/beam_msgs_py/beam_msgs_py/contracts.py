@@ -421,6 +421,36 @@ PLANT_DIAGNOSTICS = TopicContract(
     description=('Plant counters: samples, lockstep timeouts, late, rejected and clipped '
                  'commands'),
 )
+STREAM_MODES = ('lockstep', 'realtime')
+"""Scheduling modes of a sample stream (the plant's ``mode`` parameter)."""
+PLANT_STREAM_MODE = TopicContract(
+    name='/beam/plant/stream_mode',
+    msg_type=DiagnosticArray,
+    qos=LATCHED_QOS,
+    qos_name='LATCHED_QOS',
+    description=("Latched, once at start-up: the stream's scheduling, key 'mode' = lockstep "
+                 "or realtime. A lockstep stream keeps the plant's clock (t_k advances only "
+                 'with the samples), so time-outs on it use sample time; without this topic '
+                 '(hardware) a stream is real time'),
+)
+
+
+def stream_mode_message(mode: str) -> DiagnosticArray:
+    """The :data:`PLANT_STREAM_MODE` message of a stream in ``mode`` (one of
+    :data:`STREAM_MODES`)."""
+    one_of('mode', mode, STREAM_MODES)
+    return diagnostics_message(0, 'beam_plant/stream_mode', 0, mode, {'mode': mode})
+
+
+def decode_stream_mode(msg: Any) -> str:
+    """The mode of a :data:`PLANT_STREAM_MODE` message (rclpy or rosbags)."""
+    for status in msg.status:
+        for pair in status.values:
+            if pair.key == 'mode' and pair.value in STREAM_MODES:
+                return str(pair.value)
+    raise ContractViolation(f'{PLANT_STREAM_MODE.name}: no mode in {STREAM_MODES}')
+
+
 DIFFERENTIATOR_STATES = TopicContract(
     name='/beam/estimation/differentiator/states',
     msg_type=JointState,
@@ -537,6 +567,7 @@ CONTROL_DIAGNOSTICS = TopicContract(
 
 TOPICS: tuple[TopicContract, ...] = (
     MEASUREMENT, COMMAND, TRUE_OUTPUT, TRUE_STATE, TRUE_MODAL, CLOCK, PLANT_DIAGNOSTICS,
+    PLANT_STREAM_MODE,
     DIFFERENTIATOR_STATES, ONE_MODE_STATES, ONE_MODE_PARAMETERS, ONE_MODE_MODAL,
     MULTI_MODE_PARAMETERS, MULTI_MODE_MODAL, DISTURBANCE_ESTIMATE, ESTIMATION_DIAGNOSTICS,
     CONTROLLER_COMMAND, CONTROLLER_STATE, CONTROL_DIAGNOSTICS,

@@ -1,0 +1,94 @@
+"""Default controller settings: the model from the plant's first mode, gains that form a loop.
+
+:func:`plant_model_settings` computes the one-mode controller model (5.3) from a plant
+configuration (the default: the plant node's defaults, Galerkin with two modes): k1, c1, b1
+of its first mode in the W_i(L) = 2 (-1)^i normalisation, with ``tip_mode_shape`` W1(L) = -2.
+Pass another :class:`~beam_plant.plant.PlantConfig` (later: the one a beam file describes)
+to get the model of another beam. :data:`PROFILES` names the sets of defaults the controller
+node starts from: 'plant' (the model of the default plant and gains that damp it, including
+its second mode) and 'thesis' (the published (2.110) model and the Ch. 5 gains, for the
+scenarios and studies that reproduce the thesis). The design of the 'plant' gains is in
+docs/control-design.md ("Defaults that form a loop").
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Any
+
+from beam_msgs_py.thesis import ONE_MODE_MODEL
+from beam_plant.plant import build_model, PlantConfig
+
+from beam_control.settings import one_mode_model_from_modal
+
+PROFILES = ('plant', 'thesis')
+"""Named sets of controller defaults: 'plant' (computed from the default plant) and
+'thesis' ((2.110) and the Ch. 5 gains)."""
+
+TIP_MODE_SHAPE = -2.0
+"""W1(L) of the normalisation of ``LinearBeamModel.modal_parameters()``, W_i(L) = 2 (-1)^i."""
+
+PLANT_GAINS = {'alpha': 20.0, 'beta': 30.0, 'measurement_lowpass_hz': 15.0}
+"""'pd' gains of the 'plant' profile: alpha [1/s], beta [1/s] and the measurement low-pass
+[Hz]. With the default plant (Galerkin, 2 modes, 800 Hz) every closed-loop pole decays at
+12.1 1/s or faster in lockstep and at 9.4 1/s or faster with a one-sample reply delay; the
+loop stays stable with the loop gain 1.5 times larger (docs/control-design.md)."""
+
+THESIS_GAINS = {'alpha': 20.0, 'beta': 100.0, 'measurement_lowpass_hz': 0.0}
+"""The Ch. 5 simulation gains (alpha = 20, beta = 100) without the low-pass the thesis
+does not have."""
+
+
+@lru_cache(maxsize=8)
+def plant_model_settings(config: PlantConfig | None = None) -> dict[str, float]:
+    """The controller model of the first mode of a plant, as node parameter values.
+
+    Parameters
+    ----------
+    config : PlantConfig, optional
+        The plant (default ``PlantConfig()``: the plant node's defaults). Its model is built
+        with :func:`beam_plant.plant.build_model` and its first oscillatory mode read with
+        ``modal_parameters()``.
+
+    Returns
+    -------
+    dict
+        ``model_stiffness_per_s2`` k1 = omega1^2 [1/s^2], ``model_damping_per_s``
+        c1 = 2 zeta1 omega1 [1/s], ``model_input_gain`` b_bar_1 [m/(s^2 V)] and
+        ``tip_mode_shape`` W1(L) = -2, the normalisation b_bar_1 is given in.
+    """
+    modal = build_model(PlantConfig() if config is None else config).modal_parameters()
+    model = one_mode_model_from_modal(float(modal.natural_frequency[0]),
+                                      float(modal.damping_ratio[0]),
+                                      float(modal.input_gain[0]))
+    return {'model_stiffness_per_s2': float(model.stiffness),
+            'model_damping_per_s': float(model.damping),
+            'model_input_gain': float(model.input_gain),
+            'tip_mode_shape': TIP_MODE_SHAPE}
+
+
+def thesis_model_settings() -> dict[str, float]:
+    """The published one-mode model (2.110) as node parameter values."""
+    return {'model_stiffness_per_s2': ONE_MODE_MODEL.stiffness_per_s2[0],
+            'model_damping_per_s': ONE_MODE_MODEL.damping_per_s[0],
+            'model_input_gain': ONE_MODE_MODEL.input_gain[0],
+            'tip_mode_shape': ONE_MODE_MODEL.tip_mode_shape[0]}
+
+
+def profile_defaults(profile: str, config: PlantConfig | None = None) -> dict[str, Any]:
+    """The controller node's defaults of one of :data:`PROFILES`.
+
+    Parameters
+    ----------
+    profile : str
+        'plant': the model of ``config``'s first mode and :data:`PLANT_GAINS`; 'thesis':
+        (2.110) and :data:`THESIS_GAINS`.
+    config : PlantConfig, optional
+        The plant of the 'plant' profile (default ``PlantConfig()``).
+    """
+    if profile == 'plant':
+        return {**plant_model_settings(config), **PLANT_GAINS}
+    if profile == 'thesis':
+        return {**thesis_model_settings(), **THESIS_GAINS}
+    raise ValueError(f"parameter 'model_profile': choose one of {list(PROFILES)}, "
+                     f'got {profile!r}')

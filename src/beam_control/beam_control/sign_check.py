@@ -1,0 +1,168 @@
+"""Sign check of the controller model's input gain: statically and online against the loop.
+
+Every model-based law divides by b1 and works on x1 = y / W1(L); only the product W1(L) b1,
+the sign of the tip's response to the voltage, is observable, and a wrong sign turns the
+law's damping into positive feedback. :func:`static_sign_error` compares it with a plant's
+modal data (the simulated plant publishes its own). :class:`SignCheck` estimates it online:
+with the model's k1 and c1 known, r = x1'' + c1 x1' + k1 x1 = b1 u + Fw, so a windowed least
+squares fit of r on u (both through the same low-pass below mode 2, which removes the
+non-collocated mode 2's response of the opposite sign) estimates b1; it refuses the model
+when the estimate's sign is the opposite of the model's with a margin of ``z_score``
+standard errors for ``persist_samples`` samples in a row. docs/control-design.md ("Sign
+check") has the design.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+PLANT_TIP_MODE_SHAPE = -2.0
+"""W1(L) of the normalisation of the plant's modal input gains, W_i(L) = 2 (-1)^i."""
+
+
+def static_sign_error(tip_mode_shape: float, input_gain: float,
+                      plant_input_gain: float) -> str | None:
+    """The refusal message when W1(L) b1 of the controller model and of the plant disagree.
+
+    Parameters
+    ----------
+    tip_mode_shape, input_gain : float
+        W1(L) [-] and b1 [m/(s^2 V)] of the controller model.
+    plant_input_gain : float
+        b_bar_1 of the plant's first mode [m/(s^2 V)], in its W_i(L) = 2 (-1)^i
+        normalisation (the plant's modal-parameter topic).
+
+    Returns
+    -------
+    str or None
+        None when the signs agree (or the plant's gain is 0).
+    """
+    model = float(tip_mode_shape) * float(input_gain)
+    plant = PLANT_TIP_MODE_SHAPE * float(plant_input_gain)
+    if model * plant >= 0.0:
+        return None
+    return (f'wrong input-gain sign: the model has W1(L) b1 = {model:.6g} m/(s^2 V) '
+            f'(tip_mode_shape {tip_mode_shape:g}, model_input_gain {input_gain:g}), the plant '
+            f'{plant:.6g} (b_bar_1 = {plant_input_gain:.6g} with W1(L) = -2): refusing to '
+            'control, commanding 0 V')
+
+
+class SignCheck:
+    """Online estimate of b1 from the loop and the test of its sign against the model's.
+
+    Per sample: x1_k = y_k / W1 and u_(k-1) (applied over [t_(k-1), t_k)). The central
+    second difference of x1 at t_(k-1) pairs with (u_(k-1) + u_(k-2)) / 2; r and u pass the
+    same two first-order low-passes (time constant ``filter_time_constant_s``, exact for a
+    piecewise-linear input) and feed exponentially weighted sums (``window_s``). The estimate
+    b_hat = S_ur / S_uu; its variance sigma^2 / S_uu with sigma^2 the weighted residual power,
+    inflated by the filter's correlation length in samples.
+
+    Parameters
+    ----------
+    sample_period_s : float
+        h [s].
+    stiffness, damping, input_gain : float
+        k1 [1/s^2], c1 [1/s], b1 [m/(s^2 V)] of the controller model.
+    filter_time_constant_s : float
+        Low-pass time constant [s]; well above 1 / omega2.
+    window_s : float
+        Forgetting time of the sums [s].
+    z_score : float
+        Standard errors by which b_hat must lie on the wrong side of 0.
+    persist_samples : int
+        Consecutive samples the test must hold before the model is refused.
+    warmup_s : float
+        Time after a reset before any decision [s].
+
+    Attributes
+    ----------
+    refused : bool
+        The test held for ``persist_samples``: the model's sign is wrong (kept until reset).
+    estimate : float
+        b_hat [m/(s^2 V)] (NaN before any excitation).
+    """
+
+    def __init__(self, sample_period_s: float, stiffness: float, damping: float,
+                 input_gain: float, filter_time_constant_s: float = 0.01,
+                 window_s: float = 0.5, z_score: float = 6.0, persist_samples: int = 8,
+                 warmup_s: float = 0.02) -> None:
+        h = float(sample_period_s)
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f'sample_period_s must be > 0, got {sample_period_s!r}')
+        if float(input_gain) == 0.0 or not math.isfinite(float(input_gain)):
+            raise ValueError(f'input_gain must be finite and non-zero, got {input_gain!r}')
+        for name, value in (('filter_time_constant_s', filter_time_constant_s),
+                            ('window_s', window_s), ('z_score', z_score)):
+            if not (math.isfinite(float(value)) and float(value) > 0.0):
+                raise ValueError(f'{name} must be > 0, got {value!r}')
+        self.h = h
+        self.k1, self.c1, self.b1 = float(stiffness), float(damping), float(input_gain)
+        self._decay = math.exp(-h / float(filter_time_constant_s))
+        self._forget = math.exp(-h / float(window_s))
+        self._inflation = max(1.0, float(filter_time_constant_s) / h)
+        self.z_score = float(z_score)
+        self.persist_samples = max(1, int(persist_samples))
+        self._warmup = max(3, int(math.ceil(float(warmup_s) / h)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything; not refused."""
+        self._x = [0.0, 0.0, 0.0]
+        self._u_prev = 0.0
+        self._n = 0
+        self._rf = [0.0, 0.0]
+        self._uf = [0.0, 0.0]
+        self._suu = self._sur = self._see = self._sw = 0.0
+        self._run = 0
+        self.refused = False
+        self.estimate = math.nan
+        self.z = 0.0
+
+    def step(self, x1: float, applied_voltage_v: float) -> bool:
+        """One sample (x1_k [m], u_(k-1) [V]); returns :attr:`refused`."""
+        x = self._x
+        x[0], x[1], x[2] = x[1], x[2], float(x1)
+        u_now = float(applied_voltage_v)
+        u_mid = 0.5 * (u_now + self._u_prev)
+        self._u_prev = u_now
+        self._n += 1
+        if self._n < 3 or not math.isfinite(x[2] + u_now):
+            return self.refused
+        h = self.h
+        r = ((x[2] - 2.0 * x[1] + x[0]) / (h * h) + self.c1 * (x[2] - x[0]) / (2.0 * h)
+             + self.k1 * x[1])
+        a = self._decay
+        rf, uf = self._rf, self._uf
+        rf[0] = a * rf[0] + (1.0 - a) * r
+        rf[1] = a * rf[1] + (1.0 - a) * rf[0]
+        uf[0] = a * uf[0] + (1.0 - a) * u_mid
+        uf[1] = a * uf[1] + (1.0 - a) * uf[0]
+        phi, target = uf[1], rf[1]
+        lam = self._forget
+        if self._suu > 0.0:
+            residual = target - (self._sur / self._suu) * phi
+            self._see = lam * self._see + residual * residual
+            self._sw = lam * self._sw + 1.0
+        self._suu = lam * self._suu + phi * phi
+        self._sur = lam * self._sur + phi * target
+        if self._suu <= 0.0:
+            return self.refused
+        self.estimate = self._sur / self._suu
+        if self._n < self._warmup or self._sw <= 0.0:
+            return self.refused
+        variance = self._inflation * (self._see / self._sw) / self._suu
+        self.z = -math.copysign(1.0, self.b1) * self.estimate / math.sqrt(max(variance, 1e-300))
+        self._run = self._run + 1 if self.z > self.z_score else 0
+        if self._run >= self.persist_samples:
+            self.refused = True
+        return self.refused
+
+    def batch(self, x1: ArrayLike, applied_voltage_v: ArrayLike) -> NDArray[np.bool_]:
+        """``step`` over arrays; equals repeated ``step``."""
+        xs, us = np.broadcast_arrays(np.asarray(x1, dtype=float),
+                                     np.asarray(applied_voltage_v, dtype=float))
+        return np.fromiter((self.step(a, b) for a, b in zip(xs.tolist(), us.tolist())),
+                           bool, count=xs.size)

@@ -1,0 +1,142 @@
+"""The controller's defaults (issue 12): the model from the plant, a stable two-mode loop,
+the watchdog on an injected clock, and the sign check offline."""
+
+from __future__ import annotations
+
+import math
+
+from beam_control.closed_loop import simulate_closed_loop
+from beam_control.controller_node import parameter_defaults, settings_from_parameters
+from beam_control.controllers import VibrationController
+from beam_control.defaults import plant_model_settings, profile_defaults
+from beam_control.sign_check import SignCheck, static_sign_error
+from beam_control.spillover import pd_loop_poles
+from beam_control.watchdog import NONE, RESUMED, SampleWatchdog, TRIPPED, watchdog_clock
+from beam_msgs_py.thesis import ONE_MODE_MODEL
+from beam_plant.plant import build_model, PlantConfig, PlantSimulation
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+RATE_HZ = 800.0
+PERIOD_NS = 1_250_000
+
+
+def test_default_model_is_the_default_plants_first_mode() -> None:
+    modal = build_model(PlantConfig()).modal_parameters()
+    model = plant_model_settings()
+    omega, zeta, gain = (modal.natural_frequency[0], modal.damping_ratio[0],
+                         modal.input_gain[0])
+    assert_allclose(model['model_stiffness_per_s2'], omega ** 2, rtol=1e-12)
+    assert_allclose(model['model_damping_per_s'], 2 * zeta * omega, rtol=1e-12)
+    assert model['model_input_gain'] == gain
+    assert model['tip_mode_shape'] == -2.0
+    # the published (2.110) gain has the other sign and is ~60 times larger
+    assert np.sign(ONE_MODE_MODEL.input_gain[0]) != np.sign(gain)
+    assert parameter_defaults()['model_input_gain'] == gain
+    thesis = profile_defaults('thesis')
+    assert thesis['model_input_gain'] == ONE_MODE_MODEL.input_gain[0]
+    assert (thesis['alpha'], thesis['beta'], thesis['measurement_lowpass_hz']) == (20, 100, 0)
+    with pytest.raises(ValueError, match='model_profile'):
+        profile_defaults('lqr')
+
+
+@pytest.mark.parametrize('model,delay', [('galerkin', 0), ('galerkin', 1), ('fd', 0)])
+def test_default_loop_poles_are_stable_in_both_modes(model: str, delay: int) -> None:
+    settings = settings_from_parameters(parameter_defaults())
+    plant = build_model(PlantConfig(model=model))
+    poles = pd_loop_poles(plant, 1.0 / RATE_HZ, settings, input_delay_samples=delay)
+    assert np.all(poles.real < -9.0)
+    # the poles near mode 2 (245 rad/s) are among them and damped
+    near_mode2 = poles[np.abs(np.abs(poles.imag) - 240.0) < 40.0]
+    assert near_mode2.size and np.all(near_mode2.real < -9.0)
+
+
+def test_default_loop_damps_the_default_release() -> None:
+    settings = settings_from_parameters(parameter_defaults())
+    run = simulate_closed_loop(PlantSimulation(PlantConfig()),
+                               VibrationController(1.0 / RATE_HZ, settings), 1601)
+    tip = np.abs(run.tip_true_m)
+    above = np.flatnonzero(tip > 0.02 * 0.01)
+    assert run.time_s[above[-1] + 1] < 0.5  # 2 % settling
+    assert not run.saturated.any()
+
+
+def test_watchdog_trips_on_its_clock_and_resumes() -> None:
+    dog = SampleWatchdog(2 * PERIOD_NS)
+    assert dog.step(10 * PERIOD_NS, False) == NONE  # unarmed before the first sample
+    assert dog.step(0, True) == NONE
+    assert dog.step(PERIOD_NS, False) == NONE
+    assert dog.step(2 * PERIOD_NS, False) == TRIPPED  # within 3 periods
+    assert dog.step(3 * PERIOD_NS, False) == NONE  # once per trip
+    assert dog.tripped and dog.trips == 1
+    assert dog.step(4 * PERIOD_NS, True) == RESUMED
+    assert not dog.tripped
+    events = SampleWatchdog(2 * PERIOD_NS).batch(
+        np.array([0, 1, 2, 3, 4]) * PERIOD_NS, [True, False, False, False, True])
+    assert events.tolist() == [NONE, NONE, TRIPPED, NONE, RESUMED]
+    with pytest.raises(ValueError, match='stale_after_ns'):
+        SampleWatchdog(0)
+
+
+def test_a_slow_lockstep_stream_is_not_stale_on_the_plants_clock() -> None:
+    # Lockstep: the clock is the sample stamps, however long each sample takes in wall time.
+    assert watchdog_clock('lockstep') == 'plant'
+    assert watchdog_clock('realtime') == watchdog_clock(None) == 'wall'
+    dog = SampleWatchdog(2 * PERIOD_NS)
+    stamps = np.arange(200) * PERIOD_NS
+    assert not np.any(dog.batch(stamps, True) == TRIPPED)
+    # a real-time stream that stalls: wall-clock checks after the last sample trip it
+    wall = SampleWatchdog(2 * PERIOD_NS)
+    wall.step(0, True)
+    checks = [wall.step(t, False) for t in range(0, 3 * PERIOD_NS + 1, PERIOD_NS // 4)]
+    assert TRIPPED in checks
+    assert checks.index(TRIPPED) * (PERIOD_NS // 4) <= 3 * PERIOD_NS
+
+
+def test_static_sign_check() -> None:
+    gain = plant_model_settings()['model_input_gain']
+    assert static_sign_error(-2.0, gain, gain) is None
+    message = static_sign_error(-2.0, -gain, gain)
+    assert message is not None and 'wrong input-gain sign' in message
+    assert static_sign_error(-2.0, ONE_MODE_MODEL.input_gain[0], gain) is not None
+
+
+def _loop(sign: float, noise_m: float, seed: int, samples: int = 1600
+          ) -> tuple[np.ndarray, SignCheck, np.ndarray]:
+    values = parameter_defaults()
+    values['model_input_gain'] *= sign
+    settings = settings_from_parameters(values)
+    cfg = PlantConfig(tip_noise_std_m=noise_m, noise_seed=seed)
+    run = simulate_closed_loop(PlantSimulation(cfg),
+                               VibrationController(1.0 / RATE_HZ, settings), samples)
+    model = settings.model
+    check = SignCheck(1.0 / RATE_HZ, model.stiffness, model.damping, model.input_gain)
+    refused = check.batch(run.tip_measured_m / settings.tip_mode_shape, run.applied_voltage_v)
+    return refused, check, np.abs(run.tip_true_m)
+
+
+@pytest.mark.parametrize('noise_m', [0.0, 1e-6, 1e-5])
+def test_sign_check_refuses_the_wrong_sign_before_the_tip_doubles(noise_m: float) -> None:
+    refused, check, tip = _loop(-1.0, noise_m, seed=3)
+    assert refused.any()
+    first = int(np.argmax(refused))
+    assert tip[:first + 1].max() < 2.0 * 0.01
+    assert np.sign(check.estimate) == np.sign(plant_model_settings()['model_input_gain'])
+
+
+@pytest.mark.parametrize('seed', range(5))
+@pytest.mark.parametrize('noise_m', [1e-6, 1e-5, 1e-4])
+def test_sign_check_never_trips_on_the_right_sign(noise_m: float, seed: int) -> None:
+    refused, check, _ = _loop(1.0, noise_m, seed=seed)
+    assert not refused.any()
+    assert math.isfinite(check.estimate)
+
+
+def test_sign_check_batch_equals_step() -> None:
+    rng = np.random.default_rng(1)
+    x1, u = rng.normal(size=300) * 1e-3, rng.normal(size=300)
+    one = SignCheck(1.0 / RATE_HZ, 1500.0, 0.8, -0.16)
+    two = SignCheck(1.0 / RATE_HZ, 1500.0, 0.8, -0.16)
+    assert one.batch(x1, u).tolist() == [two.step(a, b) for a, b in zip(x1, u)]
+    assert one.estimate == two.estimate
