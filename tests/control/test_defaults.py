@@ -5,6 +5,12 @@ from __future__ import annotations
 
 import math
 
+from beam_msgs_py.thesis import ONE_MODE_MODEL
+from beam_plant.plant import build_model, PlantConfig, PlantSimulation
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
 from beam_control.closed_loop import simulate_closed_loop
 from beam_control.controller_node import parameter_defaults, settings_from_parameters
 from beam_control.controllers import VibrationController
@@ -12,11 +18,6 @@ from beam_control.defaults import plant_model_settings, profile_defaults
 from beam_control.sign_check import SignCheck, static_sign_error
 from beam_control.spillover import pd_loop_poles
 from beam_control.watchdog import NONE, RESUMED, SampleWatchdog, TRIPPED, watchdog_clock
-from beam_msgs_py.thesis import ONE_MODE_MODEL
-from beam_plant.plant import build_model, PlantConfig, PlantSimulation
-import numpy as np
-from numpy.testing import assert_allclose
-import pytest
 
 RATE_HZ = 800.0
 PERIOD_NS = 1_250_000

@@ -51,10 +51,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from beam_control.actuator import ActuatorLimits
-from beam_control.defaults import PROFILES, profile_defaults
-from beam_control.sign_check import SignCheck, static_sign_error
+from beam_control.defaults import profile_defaults, PROFILES
 from beam_control.laws import VibrationController
 from beam_control.settings import ControllerSettings, LAWS
+from beam_control.sign_check import SignCheck, static_sign_error
 from beam_control.watchdog import RESUMED, SampleWatchdog, TRIPPED, watchdog_clock
 
 _PLANT = profile_defaults('plant')
@@ -141,11 +141,11 @@ PARAMETERS: ParameterSpecs = {
         'Largest command change per second, 0 = no limit [V/s]', 0.0, 1e9)),
     'stale_after_samples': (2, int_descriptor(
         'Watchdog: time without a valid sample, in sample periods, after which the command '
-        'is 0 V; on the plant\'s clock for a lockstep stream, on the wall clock in real time '
+        "is 0 V; on the plant's clock for a lockstep stream, on the wall clock in real time "
         '[-]', 1, 10_000_000, read_only=True)),
     'sign_check': (True, text_descriptor(
         'Refuse to run (0 V, ERROR) when the sign of W1(L) b1 disagrees with the plant: '
-        'checked against the simulated plant\'s modal parameters at start-up and online '
+        "checked against the simulated plant's modal parameters at start-up and online "
         'against the loop (beam_control.sign_check)', read_only=True)),
     'saturation_warn_after_s': (1.0, float_descriptor(
         'Saturation guard: the diagnostics go to WARN once the command has been saturated '
