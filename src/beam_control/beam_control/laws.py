@@ -87,7 +87,8 @@ class VibrationController:
         self._law = s.law
         self._inv_shape = 1.0 / s.tip_mode_shape
         self._on_tip = s.law == 'pd_classic'
-        bound = s.lipschitz_bound * (abs(s.tip_mode_shape) if self._on_tip else 1.0)
+        # lipschitz_bound bounds the measured tip's |y''|; on x1 = y / W1 it is |W1| smaller.
+        bound = s.lipschitz_bound / (1.0 if self._on_tip else abs(s.tip_mode_shape))
         self._velocity = VelocitySource(h, s.velocity_source, bound)
         model = s.model
         self._estimator: USDE | ExtendedStateObserver | RBFNetworkEstimator | None = None

@@ -78,7 +78,9 @@ class ControllerSettings:
     velocity_source : str
         'euler' or 'levant', see :class:`~beam_estimation.velocity.VelocitySource`.
     lipschitz_bound : float
-        Bound on |x1''| for 'levant' [m/s^2], > 0.
+        Bound on |y''|, the measured tip's acceleration, for 'levant' [m/s^2], > 0; the
+        differentiator on x1 = y / W1(L) runs with it divided by |W1(L)|, the one on y
+        ('pd_classic') with it as it is (docs/parameters.md).
     alpha : float
         z = alpha x1 + x2, alpha2 of (5.22) / alpha1 of (6.8) [1/s], in (0, 1e6].
     beta : float
