@@ -141,3 +141,49 @@ def test_sign_check_batch_equals_step() -> None:
     two = SignCheck(1.0 / RATE_HZ, 1500.0, 0.8, -0.16)
     assert one.batch(x1, u).tolist() == [two.step(a, b) for a, b in zip(x1, u)]
     assert one.estimate == two.estimate
+
+
+@pytest.mark.parametrize('model', ['galerkin', 'fd'])
+@pytest.mark.parametrize('law', ['pd', 'usde', 'usde_eso', 'adaptive'])
+def test_model_based_laws_with_plant_defaults_damp_the_release(law: str, model: str) -> None:
+    values = parameter_defaults()
+    values['law'] = law
+    settings = settings_from_parameters(values)
+    run = simulate_closed_loop(PlantSimulation(PlantConfig(model=model)),
+                               VibrationController(1.0 / RATE_HZ, settings), 1601)
+    tip = np.abs(run.tip_true_m)
+    assert tip.max() <= 0.01 * 1.0001
+    assert tip[-400:].max() < 0.02 * 0.01  # inside 2 % for the last half second
+
+
+@pytest.mark.parametrize('law', ['pd', 'usde'])
+def test_sign_check_refuses_the_thesis_model_on_the_physical_plant(law: str) -> None:
+    # The case: (2.110) (b1 = +9.64, the thesis profile) on the default plant.
+    settings = settings_from_parameters({**parameter_defaults('thesis'), 'law': law})
+    run = simulate_closed_loop(PlantSimulation(PlantConfig(tip_noise_std_m=1e-6)),
+                               VibrationController(1.0 / RATE_HZ, settings), 1600)
+    model = settings.model
+    check = SignCheck(1.0 / RATE_HZ, model.stiffness, model.damping, model.input_gain)
+    flags = check.batch(run.tip_measured_m / settings.tip_mode_shape, run.applied_voltage_v)
+    assert flags.any()
+    first = int(np.argmax(flags))
+    assert np.abs(run.tip_true_m[:first + 1]).max() < 2.0 * 0.01
+    assert check.estimate < 0.0 < model.input_gain
+
+
+@pytest.mark.slow
+def test_sign_check_never_trips_on_the_closed_loop_study_cases() -> None:
+    from beam_bringup.closed_loop_cases import default_cases
+    from beam_bringup.closed_loop_study import run_case
+    for case in default_cases().values():
+        result = run_case(case, quiet=True)
+        for law in case.laws:
+            if law.settings.law == 'none':
+                continue
+            run = result.runs[law.label]
+            model = law.settings.model
+            check = SignCheck(case.plant.sample_period_s, model.stiffness, model.damping,
+                              model.input_gain)
+            flags = check.batch(run.tip_measured_m / law.settings.tip_mode_shape,
+                                run.applied_voltage_v)
+            assert not flags.any(), f'{case.name} / {law.label}'

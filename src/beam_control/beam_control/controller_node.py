@@ -65,7 +65,8 @@ real time (hardware) [s]."""
 
 PARAMETERS: ParameterSpecs = {
     'model_profile': ('plant', text_descriptor(
-        f'Defaults of the model, alpha, beta and measurement_lowpass_hz not set: '
+        f'Defaults of the model, alpha, beta, measurement_lowpass_hz, filter_time_constant_s '
+        f'and observer_bandwidth_rad_s not set: '
         f'{" or ".join(PROFILES)} (plant: the first mode of the default plant and gains that '
         'damp it with its second mode; thesis: (2.110) and the Ch. 5 gains 20 and 100)',
         read_only=True)),
@@ -100,9 +101,9 @@ PARAMETERS: ParameterSpecs = {
     'beta': (_PLANT['beta'], float_descriptor('beta of (5.23)/(6.10) [1/s]', 0.0, 1e6)),
     'kp': (2e5, float_descriptor('pd_classic proportional gain [V/m]', 0.0, 1e9)),
     'kd': (0.15, float_descriptor('pd_classic derivative gain [V s/m]', 0.0, 1e9)),
-    'filter_time_constant_s': (0.001, float_descriptor(
+    'filter_time_constant_s': (_PLANT['filter_time_constant_s'], float_descriptor(
         'kf of the filters (5.4)/(6.2) [s]', 1e-6, 10.0, read_only=True)),
-    'observer_bandwidth_rad_s': (1000.0, float_descriptor(
+    'observer_bandwidth_rad_s': (_PLANT['observer_bandwidth_rad_s'], float_descriptor(
         'ESO bandwidth: error poles (s + w)^3 (5.21) [rad/s]', 1e-3, 1e6, read_only=True)),
     'rbf_learning_gain': (1e4, float_descriptor(
         'RBFNN weight gain Gamma_w (5.19) [-]', 1e-9, 1e15, read_only=True)),

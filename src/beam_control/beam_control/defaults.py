@@ -28,15 +28,19 @@ PROFILES = ('plant', 'thesis')
 TIP_MODE_SHAPE = -2.0
 """W1(L) of the normalisation of ``LinearBeamModel.modal_parameters()``, W_i(L) = 2 (-1)^i."""
 
-PLANT_GAINS = {'alpha': 20.0, 'beta': 30.0, 'measurement_lowpass_hz': 15.0}
-"""'pd' gains of the 'plant' profile: alpha [1/s], beta [1/s] and the measurement low-pass
-[Hz]. With the default plant (Galerkin, 2 modes, 800 Hz) every closed-loop pole decays at
-12.1 1/s or faster in lockstep and at 9.4 1/s or faster with a one-sample reply delay; the
-loop stays stable with the loop gain 1.5 times larger (docs/control-design.md)."""
+PLANT_GAINS = {'alpha': 20.0, 'beta': 30.0, 'measurement_lowpass_hz': 15.0,
+               'filter_time_constant_s': 0.1, 'observer_bandwidth_rad_s': 30.0}
+"""Gains of the 'plant' profile: alpha [1/s], beta [1/s] and the measurement low-pass [Hz]
+of (5.23); with the default plant (Galerkin, 2 modes, 800 Hz) every closed-loop pole of 'pd'
+decays at 12.1 1/s or faster in lockstep and at 9.4 1/s or faster with a one-sample reply
+delay, and the loop stays stable with the loop gain 1.5 times larger. kf [s] of the USDE and
+the adaptive law and the ESO bandwidth [rad/s] slow enough that the estimate leaves mode 2
+alone (docs/control-design.md)."""
 
-THESIS_GAINS = {'alpha': 20.0, 'beta': 100.0, 'measurement_lowpass_hz': 0.0}
-"""The Ch. 5 simulation gains (alpha = 20, beta = 100) without the low-pass the thesis
-does not have."""
+THESIS_GAINS = {'alpha': 20.0, 'beta': 100.0, 'measurement_lowpass_hz': 0.0,
+                'filter_time_constant_s': 0.001, 'observer_bandwidth_rad_s': 1000.0}
+"""The Ch. 5 simulation gains (alpha = 20, beta = 100, kf = 0.001 s) and the ESO bandwidth
+1000 rad/s, without the low-pass the thesis does not have."""
 
 
 @lru_cache(maxsize=8)

@@ -5,11 +5,16 @@ the sign of the tip's response to the voltage, is observable, and a wrong sign t
 law's damping into positive feedback. :func:`static_sign_error` compares it with a plant's
 modal data (the simulated plant publishes its own). :class:`SignCheck` estimates it online:
 with the model's k1 and c1 known, r = x1'' + c1 x1' + k1 x1 = b1 u + Fw, so a windowed least
-squares fit of r on u (both through the same low-pass below mode 2, which removes the
-non-collocated mode 2's response of the opposite sign) estimates b1; it refuses the model
-when the estimate's sign is the opposite of the model's with a margin of ``z_score``
-standard errors for ``persist_samples`` samples in a row. docs/control-design.md ("Sign
-check") has the design.
+squares fit of r on u (both through the same band-pass: a low-pass below mode 2, which
+removes the non-collocated mode 2's response of the opposite sign, and a high-pass that
+removes constant input disturbances) estimates b1. It refuses the model when the estimate's
+sign is the opposite of the model's with a margin of ``z_score`` standard errors for
+``persist_samples`` samples in a row and the motion has grown: |x1| beyond ``growth_factor``
+times its largest value over the first ``growth_window_s`` after the reset. A wrong sign
+makes the loop unstable, so the motion always outgrows its start; a disturbance the law does
+not reject can bias the fit, but in a stable loop it does not make the motion outgrow a
+release.
+docs/control-design.md ("Sign check") has the design.
 """
 
 from __future__ import annotations
@@ -76,6 +81,12 @@ class SignCheck:
         Consecutive samples the test must hold before the model is refused.
     warmup_s : float
         Time after a reset before any decision [s].
+    highpass_time_constant_s : float
+        Time constant of the first-order high-pass on r and u [s].
+    growth_factor : float
+        |x1| must exceed this times its largest value over the first window, > 1.
+    growth_window_s : float
+        The window after a reset that sets the motion's reference size [s].
 
     Attributes
     ----------
@@ -88,14 +99,17 @@ class SignCheck:
     def __init__(self, sample_period_s: float, stiffness: float, damping: float,
                  input_gain: float, filter_time_constant_s: float = 0.01,
                  window_s: float = 0.5, z_score: float = 6.0, persist_samples: int = 8,
-                 warmup_s: float = 0.02) -> None:
+                 warmup_s: float = 0.02, highpass_time_constant_s: float = 0.1,
+                 growth_factor: float = 1.25, growth_window_s: float = 0.25) -> None:
         h = float(sample_period_s)
         if not (math.isfinite(h) and h > 0.0):
             raise ValueError(f'sample_period_s must be > 0, got {sample_period_s!r}')
         if float(input_gain) == 0.0 or not math.isfinite(float(input_gain)):
             raise ValueError(f'input_gain must be finite and non-zero, got {input_gain!r}')
         for name, value in (('filter_time_constant_s', filter_time_constant_s),
-                            ('window_s', window_s), ('z_score', z_score)):
+                            ('window_s', window_s), ('z_score', z_score),
+                            ('highpass_time_constant_s', highpass_time_constant_s),
+                            ('growth_window_s', growth_window_s)):
             if not (math.isfinite(float(value)) and float(value) > 0.0):
                 raise ValueError(f'{name} must be > 0, got {value!r}')
         self.h = h
@@ -106,6 +120,11 @@ class SignCheck:
         self.z_score = float(z_score)
         self.persist_samples = max(1, int(persist_samples))
         self._warmup = max(3, int(math.ceil(float(warmup_s) / h)))
+        self._hp = math.exp(-h / float(highpass_time_constant_s))
+        if not float(growth_factor) > 1.0:
+            raise ValueError(f'growth_factor must be > 1, got {growth_factor!r}')
+        self.growth_factor = float(growth_factor)
+        self._window = max(1, int(math.ceil(float(growth_window_s) / h)))
         self.reset()
 
     def reset(self) -> None:
@@ -113,8 +132,11 @@ class SignCheck:
         self._x = [0.0, 0.0, 0.0]
         self._u_prev = 0.0
         self._n = 0
-        self._rf = [0.0, 0.0]
-        self._uf = [0.0, 0.0]
+        self._rf = [0.0, 0.0, 0.0]
+        self._uf = [0.0, 0.0, 0.0]
+        self._reference = math.nan  # largest |x1| before the recent window
+        self._block_max = 0.0
+        self._block_count = 0
         self._suu = self._sur = self._see = self._sw = 0.0
         self._run = 0
         self.refused = False
@@ -129,18 +151,23 @@ class SignCheck:
         u_mid = 0.5 * (u_now + self._u_prev)
         self._u_prev = u_now
         self._n += 1
-        if self._n < 3 or not math.isfinite(x[2] + u_now):
+        if not math.isfinite(x[2] + u_now):
+            return self.refused
+        growing = self._grows(abs(x[2]))
+        if self._n < 3:
             return self.refused
         h = self.h
         r = ((x[2] - 2.0 * x[1] + x[0]) / (h * h) + self.c1 * (x[2] - x[0]) / (2.0 * h)
              + self.k1 * x[1])
         a = self._decay
         rf, uf = self._rf, self._uf
-        rf[0] = a * rf[0] + (1.0 - a) * r
-        rf[1] = a * rf[1] + (1.0 - a) * rf[0]
-        uf[0] = a * uf[0] + (1.0 - a) * u_mid
-        uf[1] = a * uf[1] + (1.0 - a) * uf[0]
-        phi, target = uf[1], rf[1]
+        hp = self._hp
+        for state, value in ((rf, r), (uf, u_mid)):
+            low = a * state[0] + (1.0 - a) * value
+            low2 = a * state[1] + (1.0 - a) * low
+            state[2] = hp * (state[2] + low2 - state[1])  # high-pass of the low-passed signal
+            state[0], state[1] = low, low2
+        phi, target = uf[2], rf[2]
         lam = self._forget
         if self._suu > 0.0:
             residual = target - (self._sur / self._suu) * phi
@@ -156,9 +183,21 @@ class SignCheck:
         variance = self._inflation * (self._see / self._sw) / self._suu
         self.z = -math.copysign(1.0, self.b1) * self.estimate / math.sqrt(max(variance, 1e-300))
         self._run = self._run + 1 if self.z > self.z_score else 0
-        if self._run >= self.persist_samples:
+        if self._run >= self.persist_samples and growing:
             self.refused = True
         return self.refused
+
+    def _grows(self, magnitude: float) -> bool:
+        """|x1| beyond growth_factor times its largest value over the first growth window
+        after the reset (while in that window: beyond the first sample's)."""
+        if math.isnan(self._reference):
+            self._reference = magnitude  # the first sample after a reset
+        if self._block_count < self._window:
+            self._block_count += 1
+            self._block_max = max(self._block_max, magnitude)
+            if self._block_count == self._window:
+                self._reference = max(self._reference, self._block_max)
+        return magnitude > self.growth_factor * self._reference
 
     def batch(self, x1: ArrayLike, applied_voltage_v: ArrayLike) -> NDArray[np.bool_]:
         """``step`` over arrays; equals repeated ``step``."""
