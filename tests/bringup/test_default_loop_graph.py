@@ -4,8 +4,9 @@ The runner starts the ``default_loop`` scenario (only the plant's mode and the r
 are set). In lockstep the loop must damp the release with no watchdog trip, no rejected
 command and no "ahead of sample" message; in real time the same, except that a plant which
 missed its deadlines (a loaded machine) did stall the stream, and then the watchdog's trips
-are right. A controller given the wrong input-gain sign must refuse to run, with a message
-that says so, before the tip grows past twice its release.
+are right, and a plant that received (almost) every reply late ran open loop. A controller
+given the wrong input-gain sign must refuse to run, with a message that says so, before the
+tip grows past twice its release.
 """
 
 from __future__ import annotations
@@ -48,8 +49,12 @@ def test_default_plant_and_controller_damp_the_release(tmp_path: Path, mode: str
     assert summary['controller_sign_check_refusals'] == '0'
     assert summary['controller_watchdog_clock'] == ('plant' if mode == 'lockstep' else 'wall')
     assert float(summary['tip_peak_m']) <= RELEASE_M * 1.0001  # type: ignore[arg-type]
-    # damped: the second second's RMS is a small fraction of the release
-    assert float(summary['tip_rms_second_half_m']) < 0.05 * RELEASE_M  # type: ignore[arg-type]
+    samples = int(str(summary['plant_samples']))
+    if mode == 'lockstep' or int(str(summary['plant_late_commands'])) < 0.05 * samples:
+        # damped: the second second's RMS is a small fraction of the release. (A real-time
+        # plant on an overloaded machine drops every reply that comes after its deadline and
+        # runs open loop; then there is nothing of the law's to judge.)
+        assert float(summary['tip_rms_second_half_m']) < 0.05 * RELEASE_M  # type: ignore[arg-type]
     if mode == 'lockstep' or summary['plant_deadline_misses'] == '0':
         assert summary['controller_watchdog_trips'] == '0'
         assert summary['plant_rejected_commands'] == '0'

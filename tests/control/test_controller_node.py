@@ -170,6 +170,10 @@ def test_saturating_gain_stays_clipped_and_recovers_when_lowered(ros_context: ob
     assert np.all((states[:, 4] >= low) & (states[:, 4] <= high))
     assert saturated[before].mean() > 0.5
     assert saturated[after].mean() == 0.0
+    # saturated for over saturation_warn_after_s (1 s): reported at WARN
+    assert controller.counters['saturation_warnings'] >= 1
+    assert any(d.status[0].level == bytes([1]) and 'saturated' in d.status[0].message
+               for d in recorder.diagnostics)
     assert np.max(np.abs(states[after, 0])) < 0.02 * 0.01 / 2.0
 
 
