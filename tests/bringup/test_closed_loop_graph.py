@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 from beam_control.closed_loop import simulate_closed_loop
-from beam_control.controller_node import parameter_defaults, settings_from_parameters
+from beam_control.controller_parameters import parameter_defaults, settings_from_parameters
 from beam_control.controllers import VibrationController
 from beam_msgs_py import contracts
 from beam_plant.plant import PlantConfig, PlantSimulation

@@ -23,7 +23,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from beam_control.closed_loop import simulate_closed_loop
-from beam_control.controller_node import ControllerNode, settings_from_parameters
+from beam_control.controller_node import ControllerNode
+from beam_control.controller_parameters import settings_from_parameters
 from beam_control.controllers import VibrationController
 
 RATE_HZ = 800.0
@@ -42,7 +43,7 @@ ONE_MODE_CONTROLLER = {'model_stiffness_per_s2': 0.8 * 1532.98,
 def node_defaults(overrides: dict[str, Any]) -> dict[str, Any]:
     """The controller node's parameter values with ``overrides`` (the 'thesis' profile's
     defaults unless ``overrides`` names another ``model_profile``)."""
-    from beam_control.controller_node import parameter_defaults
+    from beam_control.controller_parameters import parameter_defaults
     values = parameter_defaults(str(overrides.get('model_profile', 'thesis')))
     values.update(overrides)
     return values

@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 import pytest
 
 from beam_control.closed_loop import simulate_closed_loop
-from beam_control.controller_node import parameter_defaults, settings_from_parameters
+from beam_control.controller_parameters import parameter_defaults, settings_from_parameters
 from beam_control.controllers import VibrationController
 from beam_control.defaults import plant_model_settings, profile_defaults
 from beam_control.sign_check import SignCheck, static_sign_error
@@ -187,3 +187,26 @@ def test_sign_check_never_trips_on_the_closed_loop_study_cases() -> None:
             flags = check.batch(run.tip_measured_m / law.settings.tip_mode_shape,
                                 run.applied_voltage_v)
             assert not flags.any(), f'{case.name} / {law.label}'
+
+
+@pytest.mark.parametrize('beam', ['thesis_steel', 'aluminium_300x2', 'brass_250x1p5',
+                                  'gfrp_400x3'])
+def test_plant_profile_model_comes_from_the_beam_file_and_the_loop_is_stable(
+        beam: str) -> None:
+    values = parameter_defaults(beam_file=beam)
+    config = PlantConfig(beam_file=beam)
+    modal = build_model(config).modal_parameters()
+    assert values['beam_file'] == beam
+    assert_allclose(values['model_stiffness_per_s2'], modal.natural_frequency[0] ** 2,
+                    rtol=1e-12)
+    assert values['model_input_gain'] == modal.input_gain[0]
+    settings = settings_from_parameters(values)
+    for delay in (0, 1):       # lockstep, and the reply one sample late
+        poles = pd_loop_poles(build_model(config), 1.0 / RATE_HZ, settings,
+                              input_delay_samples=delay)
+        assert np.all(poles.real < -5.0)
+
+
+def test_a_bad_controller_beam_file_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match='beam_file'):
+        parameter_defaults(beam_file='no_such_beam')
