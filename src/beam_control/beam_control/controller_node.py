@@ -5,17 +5,20 @@ voltage, stamped t_k (so lockstep runs are exact), and the law's internals on
 ``/beam/control/state``. The law is :class:`beam_control.controllers.VibrationController`
 (parameter ``law``: none, pd, pd_classic, usde, usde_eso, usde_rbfnn, adaptive); the node only
 adapts messages and parameters to it. Remap ``/beam/command`` to ``/beam/control/command``
-to add an excitation on top (excitation node, ``mode = add``).
+to add an excitation on top (excitation node, ``mode = add``). The model is the ``model_*``
+parameters (by default the first mode of ``beam_file``), or with ``model_source =
+multi_mode`` the multi-mode estimator's estimate of mode 1, taken by
+:class:`~beam_control.model_update.ModelUpdateGate` (docs/control.md).
 
 Safety, always on:
 
 - every command is clipped to [voltage_min_v, voltage_max_v] and, optionally, slew-limited;
 - a non-finite sample is answered with 0 V (stamped with that sample) and counted; a sample
   whose stamp does not advance is dropped and counted; neither changes the law's state;
-- watchdog: when no valid sample has arrived for ``stale_after_samples`` sample periods of
-  wall time, the node publishes 0 V every sample period (once a second after the first
-  second), stamped with the sample times the stream would have had, and raises a WARN
-  diagnostic. When samples return, control
+- watchdog: when no valid sample has arrived for ``stale_after_samples`` sample periods (of
+  the plant's sample time in lockstep, of wall time otherwise), the node publishes 0 V every
+  sample period (once a second after the first second), stamped with the sample times the
+  stream would have had, and raises a WARN diagnostic. When samples return, control
   resumes; if their stamps skipped more than ``stale_after_samples`` periods, the law first
   restarts its filters and velocity estimate and keeps its adapted parameters (samples that
   were only late continue the law as they are);
@@ -44,12 +47,14 @@ from rclpy.parameter import Parameter
 from beam_control.controller_parameters import (
     as_bool,
     limits_from_parameters,
+    model_source_from_parameters,
     parameter_defaults,
     PARAMETERS,
     settings_from_parameters,
     SURFACE_GAINS,
 )
 from beam_control.laws import VibrationController
+from beam_control.model_update import ModalModel, ModelUpdateGate
 from beam_control.sign_check import SignCheck, static_sign_error
 from beam_control.watchdog import RESUMED, SampleWatchdog, TRIPPED, watchdog_clock
 
@@ -80,7 +85,8 @@ class ControllerNode(Node):
             'samples': 0, 'non_finite_samples': 0, 'out_of_order_samples': 0,
             'stamp_gaps': 0, 'saturated_commands': 0, 'watchdog_trips': 0,
             'watchdog_commands': 0, 'non_finite_commands': 0, 'period_mismatches': 0,
-            'sign_check_refusals': 0, 'refused_samples': 0, 'saturation_warnings': 0}
+            'sign_check_refusals': 0, 'refused_samples': 0, 'saturation_warnings': 0,
+            'model_updates': 0, 'samples_without_model': 0}
         self.watchdog_active = False
         self.watchdog_delay_s = math.nan
         stale = int(self._values['stale_after_samples'])
@@ -96,6 +102,17 @@ class ControllerNode(Node):
                                      model.input_gain)
                            if as_bool('sign_check', self._values['sign_check'])
                            and self.settings.law != 'none' else None)
+        # The model from an estimator (model_source 'multi_mode'), through the update gate.
+        self.model_source = model_source_from_parameters(self._values)
+        self.model_known = self.model_source.known_at_start
+        self.model_gate: ModelUpdateGate | None = None
+        self._excitation = (0.0, False)
+        self._plant_input_gain: float | None = None
+        if self.model_source.source == 'multi_mode':
+            initial = (ModalModel(math.sqrt(model.stiffness),
+                                  model.damping / (2.0 * math.sqrt(model.stiffness)),
+                                  model.input_gain) if self.model_known else None)
+            self.model_gate = ModelUpdateGate(self.model_source.update, initial)
         self._saturated_run = 0
         self._saturation_limit = max(1, int(round(
             float(self._values['saturation_warn_after_s']) * self.sample_rate_hz)))
@@ -134,6 +151,9 @@ class ControllerNode(Node):
         contracts.PLANT_STREAM_MODE.create_subscription(self, self.on_stream_mode)
         if self.sign_check is not None:
             contracts.TRUE_MODAL.create_subscription(self, self.on_plant_modal)
+        if self.model_gate is not None:
+            contracts.MULTI_MODE_PARAMETERS.create_subscription(self, self.on_estimator_levels)
+            contracts.MULTI_MODE_MODAL.create_subscription(self, self.on_estimator_modal)
         contracts.MEASUREMENT.create_subscription(self, self.on_measurement,
                                                   raw=self._measurements.raw)
         # The watchdog can trip at every hiccup of a real-time stream, and an rclpy log call
@@ -202,10 +222,17 @@ class ControllerNode(Node):
     def on_plant_modal(self, msg: Any) -> None:
         """The simulated plant's true modal parameters: the static sign check."""
         _, _, _, gains = contracts.decode_modal(msg)
-        if gains.size == 0 or self.refusal is not None:
+        if gains.size == 0:
+            return
+        self._plant_input_gain = float(gains[0])
+        self._check_model_sign()
+
+    def _check_model_sign(self) -> None:
+        """The static sign check of the model in force against the plant's modal gain."""
+        if self.refusal is not None or not self.model_known or self._plant_input_gain is None:
             return
         error = static_sign_error(self.settings.tip_mode_shape, self.settings.model.input_gain,
-                                  float(gains[0]))
+                                  self._plant_input_gain)
         if error is not None:
             self.refuse(f'{error} (static check against {contracts.TRUE_MODAL.name})')
 
@@ -217,6 +244,53 @@ class ControllerNode(Node):
         self.counters['sign_check_refusals'] += 1
         self.get_logger().error(reason)
         self._publish_diagnostics(self._last_stamp_ns or 0)
+
+    # -- the model from the estimator ---------------------------------------------------------
+    def on_estimator_levels(self, msg: Any) -> None:
+        """The excitation level and validity of the chosen method's estimate."""
+        method = self.model_source.method
+        names = list(msg.name)
+        try:
+            level = float(msg.position[names.index(f'{method}/excitation_level')])
+            valid = float(msg.position[names.index(f'{method}/modal_valid')]) == 1.0
+        except (ValueError, IndexError):
+            self._log.warning('model source', f'{contracts.MULTI_MODE_PARAMETERS.name} has no '
+                              f'method {method!r} (model_source_method)')
+            return
+        self._excitation = (level, valid)
+
+    def on_estimator_modal(self, msg: Any) -> None:
+        """An estimate of mode 1: through the update gate, perhaps into the law."""
+        assert self.model_gate is not None
+        names = list(msg.name)
+        try:
+            index = names.index(f'{self.model_source.method}/mode1')
+            values = (msg.position[index], msg.velocity[index], msg.effort[index])
+        except (ValueError, IndexError):
+            return
+        level, valid = self._excitation
+        stamp_ns = contracts.stamp_to_ns(msg.header.stamp)
+        accepted = self.model_gate.step(stamp_ns * 1e-9, *values, level, valid)
+        if accepted is not None:
+            self.use_model(accepted, stamp_ns)
+
+    def use_model(self, modal: ModalModel, stamp_ns: int) -> None:
+        """Control with this model from the next sample on; logged and in the diagnostics."""
+        model = modal.nominal()
+        self.controller.set_model(model)
+        self.settings = self.controller.settings
+        if self.sign_check is not None:
+            self.sign_check = SignCheck(1.0 / self.sample_rate_hz, model.stiffness,
+                                        model.damping, model.input_gain)
+        self.model_known = True
+        self._check_model_sign()
+        self.counters['model_updates'] += 1
+        self.get_logger().info(
+            f'model update {self.counters["model_updates"]} at {stamp_ns * 1e-9:.3f} s from '
+            f'{contracts.MULTI_MODE_MODAL.name} ({self.model_source.method}): omega1 '
+            f'{modal.natural_frequency_rad_s:.6g} rad/s, zeta1 {modal.damping_ratio:.4g}, '
+            f'b1 {modal.input_gain:.6g} m/(s^2 V)')
+        self._publish_diagnostics(stamp_ns)
 
     # -- data ------------------------------------------------------------------------------
     def on_measurement(self, msg: Any) -> None:
@@ -260,6 +334,10 @@ class ControllerNode(Node):
             self._samples_since_diag += 1
             if self._samples_since_diag >= self._diag_every:
                 self._publish_diagnostics(stamp_ns)
+            return
+        if not self.model_known:           # model_start 'none': no model taken yet
+            self.counters['samples_without_model'] += 1
+            self._publish_command(self._write_command(stamp_ns, (self.safe_command_v,)))
             return
         if self.sign_check is not None and self.sign_check.step(
                 values[0] / self.settings.tip_mode_shape, values[2]):
@@ -392,6 +470,13 @@ class ControllerNode(Node):
         values['watchdog_clock'] = self.watchdog_clock
         if self.sign_check is not None:
             values['sign_check_input_gain'] = f'{self.sign_check.estimate:.6g}'
+        if self.model_gate is not None:
+            values['model_source'] = self.model_source.source
+            model = self.settings.model
+            values['model_stiffness_per_s2'] = f'{model.stiffness:.9g}'
+            values['model_damping_per_s'] = f'{model.damping:.9g}'
+            values['model_input_gain'] = f'{model.input_gain:.9g}'
+            values['model_sign_conflicts'] = self.model_gate.sign_conflicts
         level, message = 0, 'ok'
         if self.refusal is not None:
             level, message = 2, self.refusal

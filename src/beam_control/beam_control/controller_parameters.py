@@ -8,6 +8,7 @@ ranges, read-only where structural); :func:`parameter_defaults` gives their defa
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 from beam_estimation.unknown_dynamics import NominalModel
@@ -23,7 +24,8 @@ from beam_plant.beam_file import DEFAULT_BEAM_FILE
 from beam_plant.plant import PlantConfig
 
 from beam_control.actuator import ActuatorLimits
-from beam_control.defaults import profile_defaults, PROFILES
+from beam_control.defaults import profile_defaults, PROFILES, TIP_MODE_SHAPE
+from beam_control.model_update import ModelUpdateSettings
 from beam_control.settings import ControllerSettings, LAWS
 
 _PLANT = profile_defaults('plant')
@@ -116,6 +118,30 @@ PARAMETERS: ParameterSpecs = {
         'Refuse to run (0 V, ERROR) when the sign of W1(L) b1 disagrees with the plant: '
         "checked against the simulated plant's modal parameters at start-up and online "
         'against the loop (beam_control.sign_check)', read_only=True)),
+    'model_source': ('parameters', text_descriptor(
+        "The controller's model: 'parameters' (the model_* values) or 'multi_mode' (the "
+        "first mode of the multi-mode estimator's estimate, method model_source_method, "
+        'taken by the model-update gate, docs/control.md)', read_only=True)),
+    'model_source_method': ('adaptive', text_descriptor(
+        "With model_source 'multi_mode': the estimator's method whose mode 1 is taken",
+        read_only=True)),
+    'model_start': ('parameters', text_descriptor(
+        "With model_source 'multi_mode': 'parameters' (start with the model_* values) or "
+        "'none' (command 0 V until the first estimate is taken)", read_only=True)),
+    'model_update_excitation_threshold': (0.0, float_descriptor(
+        "Model update: the estimator's excitation level must stay above this [-]", 0.0, 1e30,
+        read_only=True)),
+    'model_update_steady_time_s': (1.0, float_descriptor(
+        'Model update: the estimate must stay steady this long [s]', 1e-3, 1e6,
+        read_only=True)),
+    'model_update_steady_tolerance': (0.02, float_descriptor(
+        'Model update: largest relative change of omega, zeta, b while steady [-]', 1e-9, 10.0,
+        read_only=True)),
+    'model_update_max_relative_change': (0.5, float_descriptor(
+        'Model update: largest relative change of omega, zeta, b in one update [-]', 1e-9,
+        10.0, read_only=True)),
+    'model_update_min_interval_s': (1.0, float_descriptor(
+        'Model update: least time between two updates [s]', 0.0, 1e6, read_only=True)),
     'saturation_warn_after_s': (1.0, float_descriptor(
         'Saturation guard: the diagnostics go to WARN once the command has been saturated '
         'for this long without a break [s]', 1e-3, 1e6, read_only=True)),
@@ -223,3 +249,49 @@ def limits_from_parameters(values: dict[str, Any]) -> ActuatorLimits:
     return ActuatorLimits(voltage_min_v=float(values['voltage_min_v']),
                           voltage_max_v=float(values['voltage_max_v']),
                           slew_rate_v_per_s=float(values['slew_rate_v_per_s']))
+
+
+ESTIMATOR_TIP_MODE_SHAPE = TIP_MODE_SHAPE
+"""W1(L) = -2 of the multi-mode estimator's b_bar (W_i(L) = 2 (-1)^i)."""
+
+MODEL_SOURCES = ('parameters', 'multi_mode')
+"""Where the controller's model comes from (parameter ``model_source``)."""
+
+
+@dataclass(frozen=True)
+class ModelSource:
+    """The ``model_source`` parameters, checked: where the model comes from and how an
+    estimate is taken (``beam_control.model_update``)."""
+
+    source: str
+    method: str
+    known_at_start: bool
+    update: ModelUpdateSettings
+
+
+def model_source_from_parameters(values: dict[str, Any]) -> ModelSource:
+    """The :class:`ModelSource` of the node's parameter values; ValueError naming the
+    parameter."""
+    source = str(values['model_source'])
+    if source not in MODEL_SOURCES:
+        raise ValueError(f"parameter 'model_source': choose one of {list(MODEL_SOURCES)}, "
+                         f'got {source!r}')
+    start = str(values['model_start'])
+    if start not in ('parameters', 'none'):
+        raise ValueError(f"parameter 'model_start': 'parameters' or 'none', got {start!r}")
+    if source == 'multi_mode' and float(values['tip_mode_shape']) != ESTIMATOR_TIP_MODE_SHAPE:
+        raise ValueError(
+            f"parameter 'tip_mode_shape': with model_source 'multi_mode' it must be "
+            f'{ESTIMATOR_TIP_MODE_SHAPE:g}, the W1(L) the estimator gives b_bar_1 in, got '
+            f"{values['tip_mode_shape']}")
+    try:
+        update = ModelUpdateSettings(
+            excitation_threshold=float(values['model_update_excitation_threshold']),
+            steady_time_s=float(values['model_update_steady_time_s']),
+            steady_tolerance=float(values['model_update_steady_tolerance']),
+            max_relative_change=float(values['model_update_max_relative_change']),
+            min_interval_s=float(values['model_update_min_interval_s']))
+    except ValueError as error:
+        raise ValueError(f'parameter model_update_{error}') from None
+    return ModelSource(source, str(values['model_source_method']),
+                       source == 'parameters' or start == 'parameters', update)

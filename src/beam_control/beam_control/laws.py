@@ -16,6 +16,7 @@ from typing import Any, Callable
 
 from beam_estimation.unknown_dynamics import (
     ExtendedStateObserver,
+    NominalModel,
     RBFNetworkEstimator,
     USDE,
 )
@@ -129,6 +130,26 @@ class VibrationController:
         if self._adaptive is not None:
             self._adaptive.set_gains(s)
         self.guard.limits = s.limits
+
+    def set_model(self, model: NominalModel) -> None:
+        """Use another model (5.3) from the next sample on.
+
+        'none', 'pd' and 'pd_classic' keep all their state (the model enters only their
+        gains); the estimator laws and 'adaptive' restart with it (their estimators are built
+        from the model).
+        """
+        if not isinstance(model, NominalModel) or model.input_gain == 0.0:
+            raise ValueError('set_model needs a NominalModel with a non-zero input gain')
+        self._settings = replace(self._settings, model=model)
+        if self._estimator is None and self._adaptive is None:
+            self._model_parameters = (float(model.stiffness), float(model.damping))
+            self._b1 = float(model.input_gain)
+            self._inv_b1 = 1.0 / self._b1
+            self._apply_gains()
+            return
+        self._build_components()
+        self._apply_gains()
+        self.reset(keep_parameters=False)
 
     def set_gains(self, **changes: Any) -> None:
         """Change some of :data:`~beam_control.settings.RUNTIME_GAINS` from the next sample
