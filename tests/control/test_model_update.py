@@ -88,3 +88,9 @@ def test_batch_equals_step_and_reset_starts_over() -> None:
 def test_bad_settings_are_refused_by_name(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         ModelUpdateSettings(**{field: value})
+
+
+def test_an_estimate_that_agrees_with_the_model_is_no_update() -> None:
+    gate = ModelUpdateGate(ModelUpdateSettings(steady_time_s=0.2, min_interval_s=0.5))
+    updates = gate.batch(*_stream(5.0, 100.0, 0.01, 3.0))
+    assert len(updates) == 1 and gate.updates == 1

@@ -153,7 +153,10 @@ def summarise_run(run: RecordedRun) -> dict[str, object]:
 
 CONTROLLER_DIAGNOSTIC_KEYS = ('watchdog_trips', 'watchdog_commands', 'sign_check_refusals',
                               'refused_samples', 'saturation_warnings', 'saturated_commands',
-                              'non_finite_samples', 'stamp_gaps', 'watchdog_clock')
+                              'non_finite_samples', 'stamp_gaps', 'watchdog_clock',
+                              'model_source', 'model_updates', 'samples_without_model',
+                              'model_sign_conflicts', 'model_stiffness_per_s2',
+                              'model_damping_per_s', 'model_input_gain')
 """Controller diagnostics keys the run summary reports (as ``controller_<key>``)."""
 
 

@@ -14,9 +14,10 @@ the same on a full ROS 2 install. A scenario is a YAML file (see ``scenarios/``)
       controller:
         module: beam_bringup.null_controller_node
         realtime_priority: 50   # optional: SCHED_FIFO priority 1..99 (real-time runs)
+        remap: {/beam/command: /beam/control/command}   # optional: topic remappings
 
-Each process runs as ``python -m <module> --ros-args --params-file <file>``, under
-SCHED_FIFO at its ``realtime_priority`` where the system allows it (root or CAP_SYS_NICE;
+Each process runs as ``python -m <module> --ros-args --params-file <file> [-r from:=to]``,
+under SCHED_FIFO at its ``realtime_priority`` where the system allows it (root or CAP_SYS_NICE;
 otherwise the runner says so and runs it at normal priority). The runner records every
 contract topic to ``bags/<name>-<time>/`` (MCAP), shows progress in sim time
 (:mod:`beam_bringup.progress`), sends SIGINT to the other processes when the primary exits,
@@ -117,6 +118,12 @@ def load_scenario(path: Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
         # SCHED_FIFO priority; 0 = normal scheduling
         integer_in_range(f'{path}: process {name!r}: realtime_priority',
                          proc.setdefault('realtime_priority', 0), 0, 99)
+        remap = proc.setdefault('remap', {})
+        if not isinstance(remap, dict) or not all(
+                isinstance(k, str) and isinstance(v, str) and k.startswith('/')
+                and v.startswith('/') for k, v in remap.items()):
+            raise ValueError(f'{path}: process {name!r}: "remap" must map topic names to '
+                             f'topic names (/from: /to), got {remap!r}')
     integer_in_range(f'{path}: recorder_realtime_priority',
                      scenario.setdefault('recorder_realtime_priority', 0), 0, 99)
     primary = scenario.get('primary')
@@ -341,6 +348,8 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
             params = write_params_file(logs, proc_name, spec['parameters'])
             cmd = [sys.executable, '-m', spec['module'], '--ros-args', '--params-file',
                    str(params)]
+            for source, target in spec['remap'].items():
+                cmd += ['-r', f'{source}:={target}']
             log_files[proc_name] = open(logs / f'{proc_name}.log', 'wb')
             out = log_files[proc_name] if quiet else None
             procs[proc_name] = subprocess.Popen(

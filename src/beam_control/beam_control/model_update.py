@@ -134,6 +134,12 @@ class ModelUpdateGate:
             gain = _toward(old.input_gain, gain, fraction)
             if old.damping_ratio != 0.0:
                 zeta = _toward(old.damping_ratio, zeta, fraction)
+            tolerance = self.settings.steady_tolerance
+            if all(abs(new - was) <= tolerance * abs(was) for new, was in zip(
+                    (omega, zeta, gain), (old.natural_frequency_rad_s, old.damping_ratio,
+                                          old.input_gain))):
+                self._anchor = None         # the model already agrees: nothing to update
+                return None
         self.model = ModalModel(omega, zeta, gain)
         self.updates += 1
         self._last_update_s = time_s
