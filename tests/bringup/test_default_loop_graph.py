@@ -76,3 +76,16 @@ def test_wrong_input_gain_sign_is_refused_before_the_tip_doubles(tmp_path: Path)
     assert 'wrong input-gain sign' in str(summary['controller_worst_message'])
     assert int(summary['sign_check_refusal_messages']) >= 1  # type: ignore[call-overload]
     assert float(summary['tip_peak_m']) < 2.0 * RELEASE_M  # type: ignore[arg-type]
+
+
+def test_a_run_out_of_the_linear_range_is_flagged(tmp_path: Path) -> None:
+    from beam_msgs_py import contracts
+
+    from beam_bringup.analysis import load_run
+
+    out = tmp_path / 'large'
+    summary = _summary(out, ['plant.duration_s=0.5', 'plant.tip_release_m=0.05'])
+    assert int(str(summary['plant_out_of_linear_range_samples'])) > 0   # 0.05 m > 0.1 L
+    plant = [d for d in load_run(next(out.glob('*.mcap'))).diagnostics
+             if d['_topic'] == contracts.PLANT_DIAGNOSTICS.name]
+    assert any(d['_level'] == 1 and 'linear range' in d['_message'] for d in plant)
