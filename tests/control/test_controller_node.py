@@ -220,18 +220,7 @@ def test_watchdog_commands_zero_when_samples_stop_and_resumes(ros_context: objec
         Parameter('voltage_min_v', value=-100.0), Parameter('voltage_max_v', value=250.0)])
     recorder = CommandRecorder(context=ros_context)
     source = SampleSource(pause_after=200, pause_s=0.1, context=ros_context)
-    executor = SingleThreadedExecutor(context=ros_context)
-    for node in (controller, recorder, source):
-        executor.add_node(node)
-    try:
-        assert spin_until(executor, lambda: source.resumed and source.index > 400,
-                          timeout_s=30.0)
-        assert spin_until(executor, lambda: len(recorder.commands) > 0 and
-                          recorder.commands[-1][0] >= 390 * PERIOD_NS, timeout_s=10.0)
-    finally:
-        executor.shutdown()
-        for node in (controller, recorder, source):
-            node.destroy_node()
+    _spin_through_the_pause(ros_context, controller, recorder, source)
     last_stamp, _ = source.last_before_pause
     after = [(s, c, w) for s, c, w in recorder.commands if s > last_stamp]
     pause = [(s, c, w) for s, c, w in after if s < (200 + 80) * PERIOD_NS]
@@ -259,21 +248,7 @@ def test_a_slow_lockstep_stream_never_trips_the_watchdog(ros_context: object) ->
         Parameter('law', value='pd'), Parameter('stale_after_samples', value=2)])
     recorder = CommandRecorder(context=ros_context)
     source = SampleSource(pause_after=200, pause_s=0.1, mode='lockstep', context=ros_context)
-    source.pause_s = 0.1
-    executor = SingleThreadedExecutor(context=ros_context)
-    for node in (controller, recorder, source):
-        executor.add_node(node)
-    try:
-        assert spin_until(executor, lambda: controller.stream_mode == 'lockstep',
-                          timeout_s=30.0)
-        assert spin_until(executor, lambda: source.resumed and source.index > 400,
-                          timeout_s=30.0)
-        assert spin_until(executor, lambda: len(recorder.commands) > 0 and
-                          recorder.commands[-1][0] >= 390 * PERIOD_NS, timeout_s=10.0)
-    finally:
-        executor.shutdown()
-        for node in (controller, recorder, source):
-            node.destroy_node()
+    _spin_through_the_pause(ros_context, controller, recorder, source, mode='lockstep')
     assert controller.watchdog_clock == 'plant'
     assert controller.counters['watchdog_trips'] == 0
     assert controller.counters['watchdog_commands'] == 0
@@ -339,3 +314,24 @@ def test_bad_parameters_are_refused_with_the_reason(ros_context: object) -> None
         assert node.controller.settings.limits.voltage_max_v == 40.0
     finally:
         node.destroy_node()
+
+
+def _spin_through_the_pause(context: object, controller: ControllerNode, recorder: Any,
+                            source: Any, mode: str | None = None) -> None:
+    """Spin the three nodes until the stream (which says ``mode`` first, if given) has paused
+    and resumed and the controller answered past sample 390; then destroy them."""
+    executor = SingleThreadedExecutor(context=context)
+    for node in (controller, recorder, source):
+        executor.add_node(node)
+    try:
+        if mode is not None:
+            assert spin_until(executor, lambda: controller.stream_mode == mode,
+                              timeout_s=30.0)
+        assert spin_until(executor, lambda: source.resumed and source.index > 400,
+                          timeout_s=30.0)
+        assert spin_until(executor, lambda: len(recorder.commands) > 0 and
+                          recorder.commands[-1][0] >= 390 * PERIOD_NS, timeout_s=10.0)
+    finally:
+        executor.shutdown()
+        for node in (controller, recorder, source):
+            node.destroy_node()
