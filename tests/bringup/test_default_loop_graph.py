@@ -89,3 +89,14 @@ def test_a_run_out_of_the_linear_range_is_flagged(tmp_path: Path) -> None:
     plant = [d for d in load_run(next(out.glob('*.mcap'))).diagnostics
              if d['_topic'] == contracts.PLANT_DIAGNOSTICS.name]
     assert any(d['_level'] == 1 and 'linear range' in d['_message'] for d in plant)
+
+
+def test_a_node_that_cannot_start_ends_the_run_with_its_error(tmp_path: Path) -> None:
+    out = tmp_path / 'bad'
+    result = run_scenario('default_loop', out, ['controller.model_source=bag'])
+    assert result.returncode == 1
+    assert 'controller exited with code 2' in result.stderr
+    assert 'plant not started' in result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['exit_codes'] == {'controller': 2}
+    assert "parameter 'model_source'" in (out / 'logs' / 'controller.log').read_text()

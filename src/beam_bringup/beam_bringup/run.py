@@ -38,7 +38,7 @@ import sys
 import tempfile
 import threading
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from beam_msgs_py.checks import integer_in_range
 from beam_msgs_py.static_executor import StaticExecutor
@@ -229,13 +229,15 @@ class RunRecorder:
             self.executor.spin_once(timeout_sec=0.05)
 
     def wait_for_graph(self, nodes: int, limit_s: float = GRAPH_WAIT_S,
-                       stable_s: float = 0.3) -> bool:
+                       stable_s: float = 0.3,
+                       alive: Callable[[], bool] = lambda: True) -> bool:
         """Block until ``nodes`` other nodes are up and every publisher of a recorded topic
-        is matched by the recorder, steadily for ``stable_s``; False after ``limit_s``."""
+        is matched by the recorder, steadily for ``stable_s``; False after ``limit_s``, or
+        as soon as ``alive()`` is False (a node's process ended)."""
         node = self.node
         deadline = time.monotonic() + limit_s
         since = None
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and alive():
             others = [n for n in node.get_node_names() if n != node.get_name()]
             matched = all(sub.get_publisher_count() >= node.count_publishers(sub.topic_name)
                           for sub in node.subscriptions)
@@ -342,7 +344,16 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
             if proc_name == primary and recorder is not None:
                 # The primary (the plant) starts last, once the recorder has matched every
                 # publisher of the other nodes: no output of theirs is lost to discovery.
-                if not recorder.wait_for_graph(len(order) - 1):
+                if not recorder.wait_for_graph(
+                        len(order) - 1, alive=lambda: all(p.poll() is None
+                                                          for p in procs.values())):
+                    dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+                    if dead:
+                        # A node that could not start ends the run now, not after the wait.
+                        sys.stderr.write(f'[run {name}] ' + ', '.join(
+                            f'{n} exited with code {code} (log: {logs / n}.log)'
+                            for n, code in dead.items()) + f'; {primary} not started\n')
+                        break
                     sys.stderr.write(f'[run {name}] not every node was up and matched after '
                                      f'{GRAPH_WAIT_S:g} s; starting {primary} anyway\n')
             params = write_params_file(logs, proc_name, spec['parameters'])
@@ -362,7 +373,7 @@ def run_scenario(scenario: dict[str, Any], output: Path | None, record: bool = T
         with show_progress(total, f'[run {name}] waiting for the first sample', unit='s',
                            enabled=progress and recorder is not None) as bar:
             running = False
-            while procs[primary].poll() is None:
+            while primary in procs and procs[primary].poll() is None:
                 now = time.monotonic() - started
                 if now > float(scenario['timeout_s']):
                     timed_out = True
