@@ -35,6 +35,7 @@ import sys
 import time
 from typing import Any, Sequence
 
+from beam_estimation.unknown_dynamics import NominalModel
 from beam_msgs_py import contracts
 from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.node_main import run_node
@@ -98,8 +99,7 @@ class ControllerNode(Node):
         # Sign check and saturation guard.
         self.refusal: str | None = None
         model = self.settings.model
-        self.sign_check = (SignCheck(1.0 / self.sample_rate_hz, model.stiffness, model.damping,
-                                     model.input_gain)
+        self.sign_check = (self._sign_check_of(model)
                            if as_bool('sign_check', self._values['sign_check'])
                            and self.settings.law != 'none' else None)
         # The model from an estimator (model_source 'multi_mode'), through the update gate.
@@ -109,9 +109,7 @@ class ControllerNode(Node):
         self._excitation = (0.0, False)
         self._plant_input_gain: float | None = None
         if self.model_source.source == 'multi_mode':
-            initial = (ModalModel(math.sqrt(model.stiffness),
-                                  model.damping / (2.0 * math.sqrt(model.stiffness)),
-                                  model.input_gain) if self.model_known else None)
+            initial = ModalModel.from_nominal(model) if self.model_known else None
             self.model_gate = ModelUpdateGate(self.model_source.update, initial)
         self._saturated_run = 0
         self._saturation_limit = max(1, int(round(
@@ -236,6 +234,11 @@ class ControllerNode(Node):
         if error is not None:
             self.refuse(f'{error} (static check against {contracts.TRUE_MODAL.name})')
 
+    def _sign_check_of(self, model: NominalModel) -> SignCheck:
+        """The online sign check of a model (5.3)."""
+        return SignCheck(1.0 / self.sample_rate_hz, model.stiffness, model.damping,
+                         model.input_gain)
+
     def refuse(self, reason: str) -> None:
         """Stop controlling for good: 0 V for every sample, ERROR diagnostics."""
         if self.refusal is not None:
@@ -280,8 +283,7 @@ class ControllerNode(Node):
         self.controller.set_model(model)
         self.settings = self.controller.settings
         if self.sign_check is not None:
-            self.sign_check = SignCheck(1.0 / self.sample_rate_hz, model.stiffness,
-                                        model.damping, model.input_gain)
+            self.sign_check = self._sign_check_of(model)
         self.model_known = True
         self._check_model_sign()
         self.counters['model_updates'] += 1

@@ -104,9 +104,7 @@ class VibrationController:
                 forgetting_rate_per_s=s.rbf_forgetting_rate_per_s,
                 filter_time_constant_s=s.filter_time_constant_s)
         self._adaptive = AdaptiveLaw(h, s) if s.law == 'adaptive' else None
-        self._model_parameters = (float(model.stiffness), float(model.damping))
-        self._b1 = float(model.input_gain)
-        self._inv_b1 = 1.0 / self._b1
+        self._take_model(model)
         self._lowpass = (MeasurementLowpass(s.measurement_lowpass_hz, h)
                          if s.measurement_lowpass_hz > 0.0 else None)
         self._step_law: Callable[[float, float, float, float, float, float],
@@ -138,18 +136,20 @@ class VibrationController:
         gains); the estimator laws and 'adaptive' restart with it (their estimators are built
         from the model).
         """
-        if not isinstance(model, NominalModel) or model.input_gain == 0.0:
-            raise ValueError('set_model needs a NominalModel with a non-zero input gain')
-        self._settings = replace(self._settings, model=model)
+        self._settings = replace(self._settings, model=model)   # validates the model
         if self._estimator is None and self._adaptive is None:
-            self._model_parameters = (float(model.stiffness), float(model.damping))
-            self._b1 = float(model.input_gain)
-            self._inv_b1 = 1.0 / self._b1
+            self._take_model(model)
             self._apply_gains()
             return
         self._build_components()
         self._apply_gains()
         self.reset(keep_parameters=False)
+
+    def _take_model(self, model: NominalModel) -> None:
+        """(k1, c1), b1 and 1/b1 of the model, as the laws read them."""
+        self._model_parameters = (float(model.stiffness), float(model.damping))
+        self._b1 = float(model.input_gain)
+        self._inv_b1 = 1.0 / self._b1
 
     def set_gains(self, **changes: Any) -> None:
         """Change some of :data:`~beam_control.settings.RUNTIME_GAINS` from the next sample

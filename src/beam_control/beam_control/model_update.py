@@ -61,6 +61,12 @@ class ModalModel:
     damping_ratio: float
     input_gain: float
 
+    @classmethod
+    def from_nominal(cls, model: NominalModel) -> ModalModel:
+        """omega = sqrt(k1), zeta = c1 / (2 omega), b_bar = b1 of a model (5.3), k1 > 0."""
+        omega = math.sqrt(positive_number('stiffness', model.stiffness))
+        return cls(omega, model.damping / (2.0 * omega), model.input_gain)
+
     def nominal(self) -> NominalModel:
         """The model (5.3): k1 = omega^2, c1 = 2 zeta omega, b1 = b_bar."""
         return one_mode_model_from_modal(self.natural_frequency_rad_s, self.damping_ratio,
