@@ -43,6 +43,20 @@ def test_the_profile_drops_a_silent_participant_after_one_second() -> None:
     assert seconds('leaseAnnouncement') == 0.2
 
 
+def test_the_profile_asks_for_acknowledgements_every_tenth_of_a_second() -> None:
+    """A reader acknowledges when a writer's heartbeat asks: with Fast DDS's 3 s period a
+    node waiting for its samples to be acknowledged (the plant at its end) waited up to 3 s
+    for samples long delivered."""
+    namespace = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ElementTree.parse(PROFILE_PATH).getroot()
+    writer = root.find('dds:profiles/dds:data_writer', namespace)
+    assert writer is not None and writer.get('is_default_profile') == 'true'
+    period = writer.find('dds:times/dds:heartbeatPeriod', namespace)
+    assert period is not None
+    assert [int(period.find(f'dds:{tag}', namespace).text or 0)  # type: ignore[union-attr]
+            for tag in ('sec', 'nanosec')] == [0, 100_000_000]
+
+
 def test_a_subscriber_killed_with_sigkill_is_dropped_within_seconds(ros_context: object,
                                                                       tmp_path: Path) -> None:
     """The profile is in effect in a node's process: a recorder killed with SIGKILL stops
