@@ -17,7 +17,6 @@ import operator
 from beam_msgs_py.checks import integer_in_range
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
 from beam_plant.fluid import (
     added_mass_per_length,
@@ -45,6 +44,10 @@ def _frequency_function(x: float) -> float:
 @cache
 def _root(i: int) -> float:
     """beta_i L, the i-th root of (A.18)."""
+    # Imported here: scipy.optimize takes 0.3 s to import, a third of a node's start-up,
+    # and most nodes never need a root.
+    from scipy.optimize import brentq
+
     lo = (i - 1) * math.pi
     hi = i * math.pi
     return float(brentq(_frequency_function, lo, hi, xtol=1e-15, rtol=4.0 * np.finfo(float).eps,
