@@ -21,6 +21,7 @@ from beam_msgs_py.serialized_writer import (
     MessageJointStateWriter,
     SerializedJointStateReader,
     SerializedJointStateWriter,
+    StampReader,
     TopicReader,
 )
 
@@ -201,6 +202,27 @@ def test_topic_reader_decodes_as_the_contract() -> None:
     assert stamp_ns == 11 and list(values) == [1.0, 2.0, 3.0]
     assert reader.message(serialize_message(message)) == message
     assert reader.message(message) is message
+
+
+@pytest.mark.parametrize('stamp_ns', [0, 1_250_000, 1_999_999_999, 12_345_678_901_234])
+def test_stamp_reader_reads_the_stamp_of_any_layout(stamp_ns: int) -> None:
+    read = StampReader()
+    assert read.raw
+    for names, with_velocity in ((['a'], False), ([f'law{i}/mode{j}' for i in range(3)
+                                                   for j in range(4)], True), ([], False)):
+        message = JointState(name=names, position=[float(i) for i in range(len(names))],
+                             velocity=[1.0] * len(names) if with_velocity else [])
+        message.header.stamp = contracts.stamp_from_ns(stamp_ns)
+        message.header.frame_id = 'beam'
+        data = serialize_message(message)
+        assert read(data) == stamp_ns == contracts.stamp_to_ns(
+            deserialize_message(data, JointState).header.stamp)
+        assert read(message) == stamp_ns                        # objects are read too
+    # Big-endian CDR (another writer's choice) is deserialised, not misread: an empty
+    # JointState stamped 7 s + 5 ns, frame 'beam'.
+    big = (b'\0\0\0\0' + (7).to_bytes(4, 'big') + (5).to_bytes(4, 'big')
+           + (5).to_bytes(4, 'big') + b'beam\0' + bytes(3) + bytes(16))
+    assert read(big) == 7_000_000_005
 
 
 def test_clock_writer_gives_the_serialised_clock() -> None:

@@ -15,7 +15,8 @@ the message an object gives; :func:`joint_state_writer` falls back to the messag
 
 The other way, :class:`SerializedJointStateReader` reads stamp and values from the bytes of a
 raw subscription (about 1 us against 13 us for rclpy's conversion), and :class:`TopicReader`
-is a contract's ``decode`` on bytes, falling back to deserialising anything else.
+is a contract's ``decode`` on bytes, falling back to deserialising anything else;
+:class:`StampReader` reads only the stamp, of any layout.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ from beam_msgs_py import contracts
 _PROBE_SEC = 0x3A5C7E91
 _PROBE_NANOSEC = 0x2B4D6F13        # < 1e9
 _PROBE_STAMP_NS = contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC
+_CDR_LE = b'\0\1'
+"""The encapsulation header of little-endian XCDR1 (plain CDR)."""
 
 
 def _cdr_layout(frame_id: str, names: Sequence[str], counts: Sequence[int]
@@ -458,6 +461,30 @@ class TopicReader:
                     return read
             msg = deserialize_message(msg, self.contract.msg_type)
         return self.contract.decode(msg)
+
+
+class StampReader:
+    """The header stamp [ns] of a JointState of any layout, read from the bytes of a raw
+    subscription by one struct call (rclpy's conversion of a message with a dozen channels
+    costs about 50 us, most of it the names): for a node that wants only to know which
+    sample a message answers. ``raw`` is False where the middleware's bytes of a probe do not
+    put the stamp where XCDR1 does; message objects and other bytes are read as objects."""
+
+    def __init__(self) -> None:
+        self._unpack = struct.Struct('<iI').unpack_from
+        probe = JointState()
+        probe.header.stamp = contracts.stamp_from_ns(_PROBE_STAMP_NS)
+        data = serialize_message(probe)
+        self.raw = data[:2] == _CDR_LE and self._unpack(data, 4) == (_PROBE_SEC, _PROBE_NANOSEC)
+
+    def __call__(self, msg: Any) -> int:
+        """The header stamp of ``msg`` (a JointState or its serialised bytes) [ns]."""
+        if msg.__class__ is bytes:
+            if msg[:2] == _CDR_LE and len(msg) >= 12:
+                sec, nanosec = self._unpack(msg, 4)
+                return contracts.NANOSECONDS_PER_SECOND * sec + nanosec
+            msg = deserialize_message(msg, JointState)
+        return contracts.stamp_to_ns(msg.header.stamp)
 
 
 class ClockWriter:

@@ -39,6 +39,7 @@ from beam_msgs_py.serialized_writer import (
     bytes_publisher,
     ClockWriter,
     joint_state_writer,
+    StampReader,
     TopicReader,
 )
 from beam_msgs_py.static_executor import check_executor_name, make_executor
@@ -147,9 +148,12 @@ class PlantNode(Node):
         self._wait_topics = [name.strip() for name in str(
             self.get_parameter('lockstep_wait_topics').value).split(',') if name.strip()]
         self._answered_ns = {name: -1 for name in self._wait_topics}
+        # Only the stamp of an answer is read, from its bytes.
+        self._answer_stamp = StampReader()
         for name in self._wait_topics:
             self.create_subscription(
-                JointState, name, partial(self.on_observer, name), contracts.SAMPLE_QOS)
+                JointState, name, partial(self.on_observer, name), contracts.SAMPLE_QOS,
+                raw=self._answer_stamp.raw)
         self.add_on_set_parameters_callback(self.on_validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
@@ -340,8 +344,7 @@ class PlantNode(Node):
 
     def on_observer(self, topic: str, msg: Any) -> None:
         """A lockstep observer answered a sample."""
-        self._answered_ns[topic] = max(self._answered_ns[topic],
-                                       contracts.stamp_to_ns(msg.header.stamp))
+        self._answered_ns[topic] = max(self._answered_ns[topic], self._answer_stamp(msg))
         if self._draining:
             if self._observers_answered_last():
                 self._finish()
