@@ -482,7 +482,7 @@ class StampReader:
         if msg.__class__ is bytes:
             if msg[:2] == _CDR_LE and len(msg) >= 12:
                 sec, nanosec = self._unpack(msg, 4)
-                return contracts.NANOSECONDS_PER_SECOND * sec + nanosec
+                return int(contracts.NANOSECONDS_PER_SECOND * sec + nanosec)
             msg = deserialize_message(msg, JointState)
         return contracts.stamp_to_ns(msg.header.stamp)
 
