@@ -10,7 +10,14 @@ from beam_plant.sensors import tip_from_strain
 import numpy as np
 import pytest
 
-from beam_bringup.delay_margin_study import DelayedPlant, GaugeTip, plant, RATE_HZ
+from beam_bringup.delay_margin_study import (
+    DelayedPlant,
+    gain_overrides,
+    GaugeTip,
+    last_second_rms,
+    plant,
+    RATE_HZ,
+)
 
 SAMPLES = 400
 
@@ -46,3 +53,13 @@ def test_the_gauge_tip_is_the_bridges_tip_of_the_measured_strain() -> None:
         np.testing.assert_array_equal(seen.true, own.true)
         gauge.advance(5.0)
         direct.advance(5.0)
+
+
+def test_the_hil_gains_are_the_scenarios_and_keep_usde_damping_on_the_gauge_tip() -> None:
+    assert gain_overrides('profile') == {}
+    assert gain_overrides('hil_virtual_crio') == {'beta': 20.0, 'measurement_lowpass_hz': 20.0}
+    free = last_second_rms(None, 0)
+    # Three samples late on the gauge's tip: worse than no control with the profile's gains,
+    # damped with the scenario's.
+    assert last_second_rms('usde', 3, 'gauge', 'profile') > free
+    assert last_second_rms('usde', 3, 'gauge', 'hil_virtual_crio') < 1e-6 * free

@@ -1,12 +1,14 @@
 """The hardware-in-the-loop scenario through the runner: virtual cRIO + bridge + controller.
 
 ``hil_virtual_crio`` runs for a few seconds of stream (the bridge's ``duration_s``) on
-ports of its own. It must end by itself with exit code 0, and the bag must hold what holds
-under any load: the bridge's measurements with strictly increasing stamps on the cRIO's
-1.24 ms grid, the controller's commands answering them, and a tip that rings less in the
-second half than in the first (the release is in the first half). The timing figures (the
-controller's watchdog trips, the bridge's stalls, the cRIO's late samples) depend on the
-machine's load and are printed, not asserted.
+ports of its own, with the USDE law, and the same controller runs on the simulated plant
+node in real time: the settling over the virtual cRIO must be within 1.5 times that on the
+plant node (issue 15's closed loop). The run must end by itself with exit code 0, and the
+bag must hold what holds under any load: the bridge's measurements with strictly
+increasing stamps on the cRIO's 1.24 ms grid, the controller's commands answering them,
+and a tip that rings less in the second half than in the first (the release is in the
+first half). The timing figures (the controller's watchdog trips, the bridge's stalls, the
+cRIO's late samples) depend on the machine's load and are printed, not asserted.
 
 A second run injects an amplifier failure from the start: the bridge's monitor check must
 latch its fault once the controller commands and the monitor stays at 0, and 0 V is then
@@ -69,10 +71,34 @@ def run_hil(out: Path, *overrides: str) -> tuple[dict[str, Any], Any]:
     return summary, load_run(out)
 
 
-def test_the_loop_over_the_virtual_crio_damps_and_ends_by_itself(tmp_path: Path) -> None:
+def run_simulated_plant(out: Path, controller: dict[str, Any]) -> dict[str, Any]:
+    """The same controller (``controller``: its parameters) on the simulated plant node in
+    real time at the stream's rate, released from 0.01 m as the virtual cRIO releases it;
+    the summary."""
+    sets = [f'controller.{k}={v}' for k, v in controller.items()] + [
+        'plant.mode=realtime', 'plant.duration_s=2.5',
+        f'plant.sample_rate_hz={controller["sample_rate_hz"]}']
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', 'default_loop', '--output', str(out),
+         '--quiet', '--timeout', str(RUN_TIMEOUT_S), *sum((['--set', s] for s in sets), [])],
+        capture_output=True, text=True, timeout=RUN_TIMEOUT_S + 120.0, cwd=REPO,
+        stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary: dict[str, Any] = json.loads((out / 'summary.json').read_text())
+    print('\nsimulated plant: ' + ', '.join(f'{key} {summary.get(key)}' for key in (
+        'control_settling_time_s', 'plant_deadline_misses', 'plant_late_commands',
+        'controller_watchdog_trips')))
+    return summary
+
+
+def test_usde_over_the_virtual_crio_damps_as_on_the_simulated_plant(tmp_path: Path) -> None:
+    """Issue 15's closed loop: the USDE law at 806 S/s over the bridge and the virtual cRIO,
+    in real time, settles within 1.5 times the settling time of the same controller on the
+    simulated plant node (the scenario's controller parameters on both)."""
+    from beam_bringup.run import find_scenario, load_scenario
     from beam_msgs_py import contracts
 
-    summary, run = run_hil(tmp_path / 'hil', 'bridge.duration_s=4.0')
+    summary, run = run_hil(tmp_path / 'hil', 'bridge.duration_s=4.0', 'controller.law=usde')
     meas = run.series[contracts.MEASUREMENT.name]
     cmd = run.series[contracts.COMMAND.name]
     stamps = meas.stamps_ns
@@ -90,6 +116,13 @@ def test_the_loop_over_the_virtual_crio_damps_and_ends_by_itself(tmp_path: Path)
     assert np.max(np.abs(tip[:half])) > 0.005, 'the beam was not released in the first half'
     assert second < first
     assert summary['bridge_fault'] == 'False'
+    controller = load_scenario(find_scenario('hil_virtual_crio'))['processes']['controller'][
+        'parameters'] | {'law': 'usde'}
+    simulated = run_simulated_plant(tmp_path / 'simulated', controller)
+    over_crio, on_plant = (float(s['control_settling_time_s']) for s in (summary, simulated))
+    print(f'usde settling: {over_crio:.3f} s over the virtual cRIO, {on_plant:.3f} s on the '
+          f'simulated plant node, ratio {over_crio / on_plant:.2f} (at most 1.5)')
+    assert 0.0 < on_plant < 2.0 and over_crio <= 1.5 * on_plant
 
 
 def test_an_amplifier_failure_faults_the_bridge_and_holds_zero_volts(tmp_path: Path) -> None:

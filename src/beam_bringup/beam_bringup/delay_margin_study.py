@@ -15,7 +15,10 @@ and over the virtual cRIO (the strain weighs the second mode more than the tip d
 "last s / free" is the tip RMS over the run's last second over the uncontrolled beam's over
 the same samples (below 1: the loop still damps; above 1: worse than no control).
 
-Run: ``python -m beam_bringup.delay_margin_study`` (about 20 s); docs/control-design.md holds
+Each law also runs with the gains the ``hil_virtual_crio`` scenario gives the controller
+for the gauge's tip (:data:`GAIN_SOURCES`).
+
+Run: ``python -m beam_bringup.delay_margin_study`` (about 40 s); docs/control-design.md holds
 its table (``scripts/generate_docs.py --only delay-margin``).
 """
 
@@ -40,8 +43,22 @@ LAWS = ('pd', 'usde')
 MEASUREMENTS = {'tip': 'tip sensor', 'gauge': 'from the gauge, (2.27)'}
 """The tip the controller is given: the plant's tip sensor, or :class:`GaugeTip`'s."""
 
-HEADER = ('| law | tip | ' + ' | '.join(f'{d} samples' for d in DELAYS) + ' |\n'
-          '|---|---|' + '---|' * len(DELAYS))
+GAIN_SOURCES = ('profile', 'hil_virtual_crio')
+"""The controller's parameters: its defaults (the 'plant' profile), or those the
+``hil_virtual_crio`` scenario gives it for the gauge's tip (:func:`gain_overrides`)."""
+HEADER = ('| law | gains | tip | ' + ' | '.join(f'{d} samples' for d in DELAYS) + ' |\n'
+          '|---|---|---|' + '---|' * len(DELAYS))
+_NOT_GAINS = ('law', 'sample_rate_hz')
+
+
+def gain_overrides(source: str) -> dict[str, Any]:
+    """The controller parameters ``source`` (one of :data:`GAIN_SOURCES`) sets besides the
+    law and the rate: none for 'profile', the scenario's for 'hil_virtual_crio'."""
+    if source == 'profile':
+        return {}
+    from beam_bringup.run import find_scenario, load_scenario
+    parameters = load_scenario(find_scenario(source))['processes']['controller']['parameters']
+    return {k: v for k, v in parameters.items() if k not in _NOT_GAINS}
 
 
 class DelayedPlant:
@@ -84,33 +101,43 @@ def plant() -> PlantSimulation:
                                        noise_seed=3))
 
 
-def last_second_rms(law: str | None, delay: int, measurement: str = 'tip') -> float:
+def last_second_rms(law: str | None, delay: int, measurement: str = 'tip',
+                    gains: str = 'profile') -> float:
     """Tip RMS over the last second [m]; ``law`` None: no control (0 V); ``measurement``
-    one of :data:`MEASUREMENTS`."""
+    one of :data:`MEASUREMENTS`, ``gains`` one of :data:`GAIN_SOURCES`."""
     last = int(RATE_HZ)
     if law is None:
         _, true = plant().batch(np.zeros(SAMPLES))
         return float(np.sqrt(np.mean(np.square(true[-last:, 0]))))
     values = parameter_defaults()
-    values.update(law=law)
+    values.update(gain_overrides(gains), law=law)
     controller = VibrationController(1.0 / RATE_HZ, settings_from_parameters(values))
     seen: Any = plant() if measurement == 'tip' else GaugeTip(plant())
     run = simulate_closed_loop(DelayedPlant(seen, delay), controller, SAMPLES)
     return float(np.sqrt(np.mean(np.square(run.tip_true_m[-last:]))))
 
 
-def ratios() -> dict[tuple[str, str], list[float]]:
-    """(law, measurement) -> last-second RMS over the uncontrolled beam's, per delay of
-    :data:`DELAYS`."""
+def ratios() -> dict[tuple[str, str, str], list[float]]:
+    """(law, gains, measurement) -> last-second RMS over the uncontrolled beam's, per
+    delay of :data:`DELAYS`."""
     free = last_second_rms(None, 0)
-    return {(law, seen): [last_second_rms(law, d, seen) / free for d in DELAYS]
-            for law in LAWS for seen in MEASUREMENTS}
+    return {(law, gains, seen): [last_second_rms(law, d, seen, gains) / free for d in DELAYS]
+            for law in LAWS for gains in GAIN_SOURCES for seen in MEASUREMENTS}
+
+
+def gains_label(source: str) -> str:
+    """A table's name for ``source``: the parameters it sets."""
+    overrides = gain_overrides(source)
+    return source if not overrides else f'{source}: ' + ', '.join(
+        f'{k} {v:g}' if isinstance(v, float) else f'{k} {v}' for k, v in overrides.items())
 
 
 def markdown_table() -> str:
     """The ratios of :func:`ratios`, a markdown table."""
-    rows = [f'| {law} | {MEASUREMENTS[seen]} | ' + ' | '.join(f'{r:.2g}' for r in values)
-            + ' |' for (law, seen), values in ratios().items()]
+    labels = {source: gains_label(source) for source in GAIN_SOURCES}
+    rows = [f'| {law} | {labels[gains]} | {MEASUREMENTS[seen]} | '
+            + ' | '.join(f'{r:.2g}' for r in values) + ' |'
+            for (law, gains, seen), values in ratios().items()]
     return '\n'.join([HEADER] + rows)
 
 
