@@ -188,6 +188,38 @@ def test_a_failed_take_during_shutdown_is_a_shutdown() -> None:
         rclpy.try_shutdown(context=context)
 
 
+def test_services_are_polled_and_answered(ros_context: object) -> None:
+    """Services join a wait only every event_poll_period_s: a request to a node that has
+    nothing else to do is answered all the same, because spin_once(None) returns by the
+    next poll at the latest."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    server = Node('static_executor_polled_server', context=ros_context)
+    server.declare_parameter('gain', 2.5)
+    server_executor = StaticExecutor(context=ros_context, event_poll_period_s=0.2)
+    server_executor.add_node(server)
+    client_node = Node('static_executor_polled_client', context=ros_context)
+    client_executor = SingleThreadedExecutor(context=ros_context)
+    client_executor.add_node(client_node)
+    client = client_node.create_client(GetParameters,
+                                       '/static_executor_polled_server/get_parameters')
+    try:
+        server_executor.spin_once(0.0)          # a poll now, the next one 0.2 s later
+        assert client.wait_for_service(timeout_sec=SPIN_TIMEOUT_S)
+        future = client.call_async(GetParameters.Request(names=['gain']))
+        deadline = time.monotonic() + SPIN_TIMEOUT_S
+        while not future.done():
+            assert time.monotonic() < deadline, 'the request was never answered'
+            server_executor.spin_once()         # no timeout: returns by the next poll
+            client_executor.spin_once(0.0)
+        assert future.result().values[0].double_value == 2.5  # type: ignore[union-attr]
+    finally:
+        server_executor.shutdown()
+        client_executor.shutdown()
+        client_node.destroy_node()
+        server.destroy_node()
+
+
 def test_qos_events_are_polled_not_lost(ros_context: object) -> None:
     """QoS event handlers join a wait only every event_poll_period_s, yet an event still
     reaches its callback: a best-effort writer and a reliable reader are incompatible."""

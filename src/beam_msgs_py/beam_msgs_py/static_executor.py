@@ -11,8 +11,9 @@ and about 300 us under this one (bench/bench_closed_loop_realtime.py has the loo
 woken because a node was added or removed or created or destroyed an entity, as rclpy
 does for every such change), keeps their handles open between waits, and calls each ready
 callback in place. It runs subscriptions, timers, services, clients, guard conditions and
-waitables (the QoS event handlers), and tasks from :meth:`create_task`; callbacks run one at
-a time, so callback groups have no effect. It is a drop-in for ``spin``, ``spin_once`` and
+waitables (the QoS event handlers), and tasks from :meth:`create_task`; services and event
+handlers are polled (``event_poll_period_s``), the others are in every wait. Callbacks run
+one at a time, so callback groups have no effect. It is a drop-in for ``spin``, ``spin_once`` and
 ``spin_until_future_complete``. Entities destroyed while it holds them are destroyed when it
 lets them go: at its next wake-up, at the end of :meth:`spin`, or at :meth:`shutdown`.
 """
@@ -106,8 +107,10 @@ class _Plan:
             [(self.wait_set.add_subscription, e.handle) for e in self.subscriptions.values()]
             + [(self.wait_set.add_guard_condition, e.handle) for e in self.guards.values()]
             + [(self.wait_set.add_timer, e.handle) for e in self.timers.values()]
-            + [(self.wait_set.add_client, e.handle) for e in self.clients.values()]
-            + [(self.wait_set.add_service, e.handle) for e in self.services.values()])
+            + [(self.wait_set.add_client, e.handle) for e in self.clients.values()])
+        self.polled_entries = [(self.wait_set.add_service, e.handle)
+                               for e in self.services.values()]
+        """The services: in a wait only when a poll is due, as the event handlers."""
         self.rebuild_pointer = executor._guard.handle.pointer
 
     def release(self) -> None:
@@ -132,10 +135,13 @@ class StaticExecutor(Executor):
         price of answering up to a period later.
     event_poll_period_s : float, optional
         How often the QoS event handlers (incompatible QoS or type, and any event callbacks
-        a node set) are part of a wait [s]; 0: in every wait, as rclpy does. Every publisher
-        and subscription has two, and adding and checking them took about half of a wake-up's
-        CPU in a node with nine of them; an event's status stays set in the middleware until
-        it is taken, so a poll every 0.1 s (the default) delays its callback by at most that.
+        a node set) and the services are part of a wait [s]; 0: in every wait, as rclpy
+        does. Every publisher and subscription has two event handlers, and adding and
+        checking them took about half of a wake-up's CPU in a node with nine of them; every
+        node has six parameter services, which cost a lockstep plant with its excitation
+        about 30 us a sample in two waits. An event's status stays set in the middleware
+        until it is taken, and a request waits in its service until it is taken, so a poll
+        every 0.1 s (the default) delays a callback or an answer by at most that.
     """
 
     _burst_limit = 1000
@@ -215,10 +221,13 @@ class StaticExecutor(Executor):
         self._polling_events = polling = now >= self._next_event_poll
         if polling:
             self._next_event_poll = now + self._event_poll_period_s
+            for add, handle in plan.polled_entries:
+                add(handle)
             for waitable in plan.events:
                 waitable.add_to_wait_set(wait_set)
-        elif plan.events:
-            # An event comes in at the next poll at the latest: wait no longer than that.
+        elif plan.events or plan.polled_entries:
+            # An event or a request comes in at the next poll at the latest: wait no longer
+            # than that.
             until_poll = self._next_event_poll - now
             if timeout_sec is None or timeout_sec < 0 or timeout_sec > until_poll:
                 timeout_sec = until_poll
@@ -340,7 +349,8 @@ class StaticExecutor(Executor):
                     self._call(subscription.callback, taken[0])
                 else:
                     self._call(subscription.callback, *taken)
-        for pointer in wait_set.get_ready_entities('service'):
+        for pointer in (wait_set.get_ready_entities('service') if self._polling_events
+                        else ()):
             service = plan.services.get(pointer)
             if service is None:
                 continue
