@@ -99,3 +99,23 @@ def test_excitation_refuses_inverted_limits(ros_context: object) -> None:
     with pytest.raises(ValueError, match="'voltage_min_v'"):
         ExcitationNode(context=ros_context, parameter_overrides=[
             Parameter('voltage_min_v', value=10.0), Parameter('voltage_max_v', value=-10.0)])
+
+
+@pytest.mark.parametrize('waveform', ['square', 'sine', 'chirp', 'prbs', 'step'])
+def test_the_stream_signal_is_the_excitation_at_every_stamp(waveform: str) -> None:
+    """u computed a block ahead equals Excitation at each stamp: on a regular stream (more
+    than a block), after a gap, after a restart at an earlier stamp, and at a lone first
+    stamp."""
+    from beam_control.excitation_node import BLOCK_SAMPLES, StreamSignal
+
+    signal = Excitation(waveform, 0.5, 7.0, start_s=0.01)
+    period = 500_000
+    stamps = np.concatenate([
+        period * np.arange(2 * BLOCK_SAMPLES + 10),             # regular, past two blocks
+        period * (3 * BLOCK_SAMPLES + np.arange(40)),           # after a gap
+        period * (5 + np.arange(30)),                           # a restart, earlier
+        1_234_567 + 1_250_000 * np.arange(50)])                 # another rate, off the grid
+    u = StreamSignal(signal)
+    got = np.array([u(int(s)) for s in stamps])
+    assert_allclose(got, [signal.step(int(s) * 1e-9) for s in stamps], rtol=0, atol=1e-12)
+    assert_allclose(got, signal.batch(stamps * 1e-9), rtol=0, atol=1e-12)

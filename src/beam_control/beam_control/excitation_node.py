@@ -26,6 +26,7 @@ from beam_msgs_py.log_throttle import LogThrottle
 from beam_msgs_py.node_main import run_node
 from beam_msgs_py.params import float_descriptor, int_descriptor, text_descriptor
 from beam_msgs_py.serialized_writer import bytes_publisher, joint_state_writer, TopicReader
+import numpy as np
 from rclpy.node import Node
 
 from beam_control.actuator import ActuatorGuard, ActuatorLimits
@@ -63,6 +64,36 @@ PARAMETERS = {
 }
 
 LIMIT_PARAMETERS = ('voltage_min_v', 'voltage_max_v', 'slew_rate_v_per_s', 'sample_rate_hz')
+BLOCK_SAMPLES = 1024
+"""Samples of u computed ahead by one :meth:`Excitation.batch` call (:class:`StreamSignal`)."""
+
+
+class StreamSignal:
+    """u(t_k) of an :class:`Excitation` at the stamps of a stream, computed ahead by
+    :meth:`Excitation.batch` for the next :data:`BLOCK_SAMPLES` stamps at the period of the
+    last two (one numpy call per block: 20 us a sample by ``step``). A stamp off that grid
+    (the first, a gap, a restart) is computed by ``step`` and starts a new block."""
+
+    def __init__(self, signal: Excitation) -> None:
+        self.signal = signal
+        self._start_ns = 0
+        self._period_ns = 0
+        self._values: list[float] = []
+        self._last_ns: int | None = None
+
+    def __call__(self, stamp_ns: int) -> float:
+        """u at the sample stamped ``stamp_ns`` [V]."""
+        last, self._last_ns = self._last_ns, stamp_ns
+        if self._period_ns > 0:
+            index, rest = divmod(stamp_ns - self._start_ns, self._period_ns)
+            if rest == 0 and 0 <= index < len(self._values):
+                return self._values[index]
+        if last is not None and stamp_ns > last:
+            self._start_ns, self._period_ns = stamp_ns, stamp_ns - last
+            stamps = stamp_ns + self._period_ns * np.arange(BLOCK_SAMPLES, dtype=np.int64)
+            self._values = self.signal.batch(stamps * 1e-9).tolist()
+            return self._values[0]
+        return self.signal.step(stamp_ns * 1e-9)
 
 
 class ExcitationNode(Node):
@@ -88,6 +119,7 @@ class ExcitationNode(Node):
             self.signal = Excitation(**values)
         except ValueError as error:
             raise ValueError(f'excitation parameters: {error}') from None
+        self._u = StreamSignal(self.signal)
         self.published = 0
         self.rejected = 0
         self.clipped = 0
@@ -124,7 +156,7 @@ class ExcitationNode(Node):
         self._publish(stamp_ns, float(values[0]))
 
     def _publish(self, stamp_ns: int, base_v: float) -> None:
-        value = self.guard.step(base_v + self.signal.step(stamp_ns * 1e-9))
+        value = self.guard.step(base_v + self._u(stamp_ns))
         if self.guard.saturated:
             self.clipped += 1
             self._log.warning('clipped', f'command clipped to the actuator limits '
