@@ -123,10 +123,10 @@ def test_usde_over_the_virtual_crio_damps_as_on_the_simulated_plant(tmp_path: Pa
     every answer applied at most two ticks late, no watchdog 0 V. Idle here 57 to 94 % come
     at their tick, most others one tick late, a few two. Within that the loop is at most
     3 samples late, where usde with these gains on the gauge's tip still damps to 1.5e-10
-    of the free beam's RMS (docs/control-design.md, "Loop delay"). On a loaded machine later answers and the watchdogs' 0 V
-    slow the settling (0.47 s in one CI run with 210 late commands and 43 samples at the
-    cRIO watchdog's 0 V, against 0.34 s): that is the loop's timing, not its control. Both
-    runs must settle all the same."""
+    of the free beam's RMS (docs/control-design.md, "Loop delay"). On a loaded machine
+    later answers and the watchdogs' 0 V slow the settling (0.47 s in one CI run with 210
+    late commands and 43 samples at the cRIO watchdog's 0 V, against 0.34 s): that is the
+    loop's timing, not its control. Both runs must settle all the same."""
     from beam_bringup.run import find_scenario, load_scenario
     from beam_msgs_py import contracts
 
