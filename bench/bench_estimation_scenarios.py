@@ -3,8 +3,9 @@
 Runs ``table41_estimation`` (20 001 samples at 2 kHz, three multi-mode laws side by side)
 and ``ch3_estimation`` (4001 samples at 800 Hz, differentiator and one-mode) with the
 runner, recording every topic, and prints per scenario: the plant's wall time and lockstep
-steps per second (its own count), the whole run's wall time (start-up and the bag's closing
-included), the plant's CPU per sample, and the messages of every sampled topic in the bag
+steps per second (its own count), the wall time until the bag was closed (metadata.yaml
+written) and the whole run's wall time (start-up, the bag's closing, the summary and the
+figures), the plant's CPU per sample, and the messages of every sampled topic in the bag
 against the samples the plant published (nothing may be lost), and the load average before
 each run. Target: the whole Table 4.1 run (the runner's invocation: start-up, the plant's
 10 s of simulated time, the bag's closing, the summary and the figures) in under 20 s of
@@ -39,6 +40,7 @@ def run(name: str, folder: Path) -> dict[str, object]:
     env.setdefault('OPENBLAS_NUM_THREADS', '1')
     out = folder / name
     load = os.getloadavg()[0]
+    started_wall = time.time()
     started = time.monotonic()
     done = subprocess.run([sys.executable, '-m', 'beam_bringup.run', name, '--output', str(out),
                            '--quiet'], env=env, capture_output=True, text=True, timeout=1800,
@@ -61,6 +63,7 @@ def run(name: str, folder: Path) -> dict[str, object]:
     return {'samples': samples, 'plant_wall_s': float(finished.group(2)),
             'steps_per_second': float(finished.group(3)),
             'cpu_per_sample_us': float(finished.group(4)), 'run_wall_s': total,
+            'bag_closed_s': (out / 'metadata.yaml').stat().st_mtime - started_wall,
             'lockstep_timeouts': summary.get('plant_lockstep_timeouts'),
             'short_topics': {t: n for t, n in sampled.items() if n < samples},
             'sampled_topics': len(sampled), 'load': load}
@@ -71,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--scenarios', nargs='+', default=list(SCENARIOS))
     args = parser.parse_args(argv)
     print('Estimation scenarios through the graph, recorded (plant, estimators, recorder).')
-    print(f'{"scenario":<20} {"samples":>8} {"plant s":>8} {"steps/s":>8} {"run s":>7} '
-          f'{"cpu us":>7} {"timeouts":>8} {"load":>5}  lost')
+    print(f'{"scenario":<20} {"samples":>8} {"plant s":>8} {"steps/s":>8} {"bag s":>6} '
+          f'{"run s":>6} {"cpu us":>7} {"timeouts":>8} {"load":>5}  lost')
     with tempfile.TemporaryDirectory() as folder:
         for name in args.scenarios:
             figures = run(name, Path(folder))
@@ -87,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
                 f'  target < {target:g} s: '
                 f'{"PASS" if float(figures["run_wall_s"]) < target else "FAIL"} (run s)')
             print(f'{name:<20} {figures["samples"]:>8} {figures["plant_wall_s"]:>8.1f} '
-                  f'{figures["steps_per_second"]:>8.0f} {figures["run_wall_s"]:>7.1f} '
+                  f'{figures["steps_per_second"]:>8.0f} {figures["bag_closed_s"]:>6.1f} '
+                  f'{figures["run_wall_s"]:>6.1f} '
                   f'{figures["cpu_per_sample_us"]:>7.0f} {figures["lockstep_timeouts"]!s:>8} '
                   f'{figures["load"]:>5.2f}  '
                   f'{lost}{verdict}')
