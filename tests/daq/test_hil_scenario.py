@@ -50,21 +50,28 @@ def free_udp_ports(count: int) -> list[int]:
             sock.close()
 
 
+def run_scenario(name: str, out: Path, sets: list[str]) -> dict[str, Any]:
+    """Run the scenario ``name`` into ``out`` with the ``--set`` overrides ``sets``; it must
+    exit with 0. Its summary."""
+    result = subprocess.run(
+        [sys.executable, '-m', 'beam_bringup.run', name, '--output', str(out), '--quiet',
+         '--timeout', str(RUN_TIMEOUT_S), *sum((['--set', s] for s in sets), [])],
+        capture_output=True, text=True, timeout=RUN_TIMEOUT_S + 120.0, cwd=REPO,
+        stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary: dict[str, Any] = json.loads((out / 'summary.json').read_text())
+    return summary
+
+
 def run_hil(out: Path, *overrides: str) -> tuple[dict[str, Any], Any]:
     """Run the scenario into ``out`` with ``overrides`` on ports of its own; the summary and
     the recorded run."""
     from beam_bringup.analysis import load_run
 
     crio_port, host_port = free_udp_ports(2)
-    sets = [f'virtual_crio.bind_port={crio_port}', f'virtual_crio.host_port={host_port}',
-            f'bridge.crio_port={crio_port}', f'bridge.local_port={host_port}', *overrides]
-    result = subprocess.run(
-        [sys.executable, '-m', 'beam_bringup.run', 'hil_virtual_crio', '--output', str(out),
-         '--quiet', '--timeout', str(RUN_TIMEOUT_S), *sum((['--set', s] for s in sets), [])],
-        capture_output=True, text=True, timeout=RUN_TIMEOUT_S + 120.0, cwd=REPO,
-        stdin=subprocess.DEVNULL)
-    assert result.returncode == 0, result.stdout + result.stderr
-    summary = json.loads((out / 'summary.json').read_text())
+    summary = run_scenario('hil_virtual_crio', out, [
+        f'virtual_crio.bind_port={crio_port}', f'virtual_crio.host_port={host_port}',
+        f'bridge.crio_port={crio_port}', f'bridge.local_port={host_port}', *overrides])
     assert summary['ok'] and summary['exit_codes'] == {
         'virtual_crio': 0, 'controller': 0, 'bridge': 0}
     print('\n' + ', '.join(f'{key} {summary.get(key)}' for key in PRINTED))
@@ -75,16 +82,9 @@ def run_simulated_plant(out: Path, controller: dict[str, Any]) -> dict[str, Any]
     """The same controller (``controller``: its parameters) on the simulated plant node in
     real time at the stream's rate, released from 0.01 m as the virtual cRIO releases it;
     the summary."""
-    sets = [f'controller.{k}={v}' for k, v in controller.items()] + [
-        'plant.mode=realtime', 'plant.duration_s=2.5',
-        f'plant.sample_rate_hz={controller["sample_rate_hz"]}']
-    result = subprocess.run(
-        [sys.executable, '-m', 'beam_bringup.run', 'default_loop', '--output', str(out),
-         '--quiet', '--timeout', str(RUN_TIMEOUT_S), *sum((['--set', s] for s in sets), [])],
-        capture_output=True, text=True, timeout=RUN_TIMEOUT_S + 120.0, cwd=REPO,
-        stdin=subprocess.DEVNULL)
-    assert result.returncode == 0, result.stdout + result.stderr
-    summary: dict[str, Any] = json.loads((out / 'summary.json').read_text())
+    summary = run_scenario('default_loop', out, [
+        *(f'controller.{k}={v}' for k, v in controller.items()), 'plant.mode=realtime',
+        'plant.duration_s=2.5', f'plant.sample_rate_hz={controller["sample_rate_hz"]}'])
     print('\nsimulated plant: ' + ', '.join(f'{key} {summary.get(key)}' for key in (
         'control_settling_time_s', 'plant_deadline_misses', 'plant_late_commands',
         'controller_watchdog_trips')))

@@ -23,38 +23,41 @@ def test_the_project_profile_is_set_unless_the_user_has_one() -> None:
     assert other == {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}
 
 
+NAMESPACE = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+
+
+def default_profile(kind: str) -> ElementTree.Element:
+    """The project profile's ``kind`` element (participant, data_writer); it must be the
+    default profile of its kind."""
+    element = ElementTree.parse(PROFILE_PATH).getroot().find(f'dds:profiles/dds:{kind}',
+                                                              NAMESPACE)
+    assert element is not None and element.get('is_default_profile') == 'true'
+    return element
+
+
+def seconds(parent: ElementTree.Element, path: str) -> float:
+    """The duration (``sec``, ``nanosec``) at ``path`` below ``parent`` [s]."""
+    element = parent.find(path, NAMESPACE)
+    assert element is not None
+    sec = element.find('dds:sec', NAMESPACE)
+    nanosec = element.find('dds:nanosec', NAMESPACE)
+    return (int(sec.text or 0) if sec is not None else 0) + (
+        int(nanosec.text or 0) * 1e-9 if nanosec is not None else 0.0)
+
+
 def test_the_profile_drops_a_silent_participant_after_one_second() -> None:
-    namespace = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
-    root = ElementTree.parse(PROFILE_PATH).getroot()
-    participant = root.find('dds:profiles/dds:participant', namespace)
-    assert participant is not None and participant.get('is_default_profile') == 'true'
-    discovery = participant.find('dds:rtps/dds:builtin/dds:discovery_config', namespace)
+    discovery = default_profile('participant').find(
+        'dds:rtps/dds:builtin/dds:discovery_config', NAMESPACE)
     assert discovery is not None
-
-    def seconds(tag: str) -> float:
-        element = discovery.find(f'dds:{tag}', namespace)
-        assert element is not None
-        sec = element.find('dds:sec', namespace)
-        nanosec = element.find('dds:nanosec', namespace)
-        return (int(sec.text or 0) if sec is not None else 0) + (
-            int(nanosec.text or 0) * 1e-9 if nanosec is not None else 0.0)
-
-    assert seconds('leaseDuration') == 1.0
-    assert seconds('leaseAnnouncement') == 0.2
+    assert seconds(discovery, 'dds:leaseDuration') == 1.0
+    assert seconds(discovery, 'dds:leaseAnnouncement') == 0.2
 
 
 def test_the_profile_asks_for_acknowledgements_every_tenth_of_a_second() -> None:
     """A reader acknowledges when a writer's heartbeat asks: with Fast DDS's 3 s period a
     node waiting for its samples to be acknowledged (the plant at its end) waited up to 3 s
     for samples long delivered."""
-    namespace = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
-    root = ElementTree.parse(PROFILE_PATH).getroot()
-    writer = root.find('dds:profiles/dds:data_writer', namespace)
-    assert writer is not None and writer.get('is_default_profile') == 'true'
-    period = writer.find('dds:times/dds:heartbeatPeriod', namespace)
-    assert period is not None
-    assert [int(period.find(f'dds:{tag}', namespace).text or 0)  # type: ignore[union-attr]
-            for tag in ('sec', 'nanosec')] == [0, 100_000_000]
+    assert seconds(default_profile('data_writer'), 'dds:times/dds:heartbeatPeriod') == 0.1
 
 
 def test_a_subscriber_killed_with_sigkill_is_dropped_within_seconds(ros_context: object,
