@@ -37,7 +37,9 @@ _PROBE_SEC = 0x3A5C7E91
 _PROBE_NANOSEC = 0x2B4D6F13        # < 1e9
 _PROBE_STAMP_NS = contracts.NANOSECONDS_PER_SECOND * _PROBE_SEC + _PROBE_NANOSEC
 _CDR_LE = b'\0\1'
-"""The encapsulation header of little-endian XCDR1 (plain CDR)."""
+"""The encapsulation identifier of little-endian XCDR1 (plain CDR)."""
+_CDR_LE_HEADER = _CDR_LE + b'\0\0'
+"""Its whole encapsulation header (the options are 0)."""
 
 
 def _cdr_layout(frame_id: str, names: Sequence[str], counts: Sequence[int]
@@ -494,7 +496,7 @@ class ClockWriter:
 
     def __init__(self) -> None:
         self._pack = struct.Struct('<4siI').pack
-        probe = self._pack(b'\0\1\0\0', _PROBE_SEC, _PROBE_NANOSEC)
+        probe = self._pack(_CDR_LE_HEADER, _PROBE_SEC, _PROBE_NANOSEC)
         self.returns_bytes = serialize_message(contracts.clock_message(_PROBE_STAMP_NS)) == probe
 
     def __call__(self, stamp_ns: int) -> Any:
@@ -502,4 +504,4 @@ class ClockWriter:
         if not self.returns_bytes:
             return contracts.clock_message(stamp_ns)
         sec, nanosec = divmod(int(stamp_ns), contracts.NANOSECONDS_PER_SECOND)
-        return self._pack(b'\0\1\0\0', sec, nanosec)
+        return self._pack(_CDR_LE_HEADER, sec, nanosec)
